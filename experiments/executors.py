@@ -54,8 +54,15 @@ def _serial(function: Callable, tasks: Sequence[Any]) -> Iterator[tuple[Any, Any
 
 def _local(function: Callable, tasks: Sequence[Any], workers: int) -> Iterator[tuple[Any, Any]]:
     context = multiprocessing.get_context("spawn")
+    # The pool spawns its workers lazily, on submit: keep the one-thread environment for
+    # the pool's whole life (measured: OpenBLAS threads of two workers competing for two
+    # cores made every decimation and detection about 2x slower).
     with _single_threaded_children():
-        pool = ProcessPoolExecutor(max_workers=min(workers, max(1, len(tasks))), mp_context=context)
+        yield from _local_pool(function, tasks, workers, context)
+
+
+def _local_pool(function: Callable, tasks: Sequence[Any], workers: int, context) -> Iterator[tuple[Any, Any]]:
+    pool = ProcessPoolExecutor(max_workers=min(workers, max(1, len(tasks))), mp_context=context)
     try:
         # keep at most 2 tasks per worker in flight so an interruption loses little work
         pending = {}

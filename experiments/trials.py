@@ -16,11 +16,10 @@ Protocol (Sec. 4 of the paper; README "Protocol"):
   wrong keys are scored in one vectorised call; for a randomised attack every wrong key
   gets its own attacked original (its own seed).
 
-Z-scores: the first key of every attacked mesh goes through :meth:`Scheme.detect`
-(``n_reference`` reference keys on that very mesh); the other keys on the same mesh are
-scored in one vectorised call and standardised with the null mean and deviation that
-``detect`` reported, which is exactly what ``detect`` would return for them (the
-reference keys never coincide with the harness's keys).
+Z-scores: all keys tried on one attacked mesh and ``n_reference`` reference keys are
+scored in one call of :meth:`Scheme.detect_many`, which returns for every key exactly
+what :meth:`Scheme.detect` would (the reference keys never coincide with the
+harness's keys).
 """
 
 from __future__ import annotations
@@ -149,20 +148,11 @@ def fact_columns(facts: dict, mesh: Mesh) -> dict[str, Any]:
 
 
 # ---- scoring ---------------------------------------------------------------------------------
-def _z(own: float, mean: float, std: float) -> float:
-    # the same arithmetic as Scheme.detect
-    if not math.isfinite(own):
-        return math.nan
-    if std > 0:
-        return (own - mean) / std
-    return math.inf if own > mean else 0.0
-
-
 def score_keys(scheme, mesh: Mesh, keys: Sequence[str], n_reference: int) -> tuple[list[dict], dict]:
     """Ratio, oriented raw score, z-score and p-value of every key on one suspect mesh.
 
-    The first key goes through :meth:`Scheme.detect`; the others are scored in one
-    vectorised call and standardised with the null that ``detect`` measured.
+    All keys and the ``n_reference`` reference keys are scored in one call of
+    :meth:`Scheme.detect_many`: each key's result is what :meth:`Scheme.detect` gives it.
 
     Returns
     -------
@@ -171,42 +161,44 @@ def score_keys(scheme, mesh: Mesh, keys: Sequence[str], n_reference: int) -> tup
         ``orientation``, ``detect_error``) and facts about the null
         (``null_mean``, ``null_std``, ``n_reference``).
     """
-    from scipy.special import ndtr
-
     prepared = scheme.prepare(mesh)
-    sign = 1.0 if scheme.higher_is_marked else -1.0
-    ratios, orientation = scheme.best_orientation(prepared, list(keys))
-    out = []
-    for ratio, orient in zip(ratios, orientation, strict=True):
-        out.append(
-            {
-                "ratio": float(ratio),
-                "raw_score": float(sign * ratio),
-                "zscore": math.nan,
-                "p_value": math.nan,
-                "orientation": "+z" if orient == 0 else "-z",
-                "detect_error": "",
-            }
-        )
     null = {"null_mean": math.nan, "null_std": math.nan, "n_reference": 0}
+    error = ""
     if n_reference > 0:
         try:
-            result = scheme.detect(mesh, keys[0], n_reference=n_reference, prepared=prepared)
+            results = scheme.detect_many(mesh, list(keys), n_reference=n_reference, prepared=prepared)
         except MeshmarkError as exc:
-            for item in out:
-                item["detect_error"] = str(exc)
-            return out, null
-        null = {
-            "null_mean": result.null_mean,
-            "null_std": result.null_std,
-            "n_reference": result.n_reference,
+            error = str(exc)
+        else:
+            null = {
+                "null_mean": results[0].null_mean,
+                "null_std": results[0].null_std,
+                "n_reference": results[0].n_reference,
+            }
+            return [
+                {
+                    "ratio": r.ratio,
+                    "raw_score": r.raw_score,
+                    "zscore": r.score,
+                    "p_value": r.p_value,
+                    "orientation": r.orientation,
+                    "detect_error": "",
+                }
+                for r in results
+            ], null
+    sign = 1.0 if scheme.higher_is_marked else -1.0
+    ratios, orientation = scheme.best_orientation(prepared, list(keys))
+    out = [
+        {
+            "ratio": float(ratio),
+            "raw_score": float(sign * ratio),
+            "zscore": math.nan,
+            "p_value": math.nan,
+            "orientation": "+z" if orient == 0 else "-z",
+            "detect_error": error,
         }
-        out[0].update(zscore=float(result.score), p_value=float(result.p_value))
-        out[0]["ratio"], out[0]["raw_score"] = float(result.ratio), float(result.raw_score)
-        for item in out[1:]:
-            z = _z(item["raw_score"], result.null_mean, result.null_std)
-            item["zscore"] = float(z)
-            item["p_value"] = math.nan if math.isnan(z) else float(ndtr(-z))
+        for ratio, orient in zip(ratios, orientation, strict=True)
+    ]
     return out, null
 
 

@@ -6,6 +6,38 @@ import numpy as np
 import scipy.sparse as sp
 
 
+def unique_edges(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh's undirected edges ``(u, v)`` with ``u < v``, each once, sorted.
+
+    Degenerate faces (a repeated vertex) add no self-loop.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u, v = unique_edges(np.array([[0, 1, 2], [2, 1, 3]]), 4)
+    >>> list(zip(u.tolist(), v.tolist()))
+    [(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)]
+    """
+    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    n = int(n_vertices)
+    if F.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    first = np.concatenate((a, b, c))
+    second = np.concatenate((b, c, a))
+    keys = np.minimum(first, second) * n + np.maximum(first, second)
+    keys.sort()  # np.unique is several times slower than sort + mask on numpy 2.x
+    keep = np.empty(keys.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(keys[1:], keys[:-1], out=keep[1:])
+    keys = keys[keep]
+    u = keys // n
+    v = keys - u * n
+    proper = u != v
+    return u[proper], v[proper]
+
+
 def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
     """Symmetric ring-1 adjacency (CSR, int8 ones, empty diagonal) from triangle faces.
 
@@ -16,20 +48,28 @@ def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
     >>> A.sum(axis=1).A1.tolist()
     [2, 2, 2, 0]
     """
-    F = np.asarray(faces, dtype=np.int64)
+    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    n = int(n_vertices)
     if F.size == 0:
-        return sp.csr_matrix((n_vertices, n_vertices), dtype=np.int8)
-    rows = F[:, [0, 1, 1, 2, 2, 0]].ravel()
-    cols = F[:, [1, 0, 2, 1, 0, 2]].ravel()
-    keep = rows != cols  # degenerate faces repeat a vertex
-    A = sp.csr_matrix(
-        (np.ones(int(keep.sum()), dtype=np.int8), (rows[keep], cols[keep])),
-        shape=(n_vertices, n_vertices),
+        return sp.csr_matrix((n, n), dtype=np.int8)
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    # Directed pairs row·n + col, sorted and deduplicated: that is CSR order already.
+    # (np.unique is several times slower than sort + mask on numpy 2.x.)
+    keys = np.concatenate((a * n + b, b * n + a, b * n + c, c * n + b, c * n + a, a * n + c))
+    keys.sort()
+    first = np.empty(keys.size, dtype=bool)
+    first[0] = True
+    np.not_equal(keys[1:], keys[:-1], out=first[1:])
+    keys = keys[first]
+    rows = keys // n
+    cols = keys - rows * n
+    off_diagonal = rows != cols  # degenerate faces repeat a vertex
+    rows, cols = rows[off_diagonal], cols[off_diagonal]
+    indptr = np.searchsorted(rows, np.arange(n + 1))
+    return sp.csr_matrix(
+        (np.ones(rows.size, dtype=np.int8), cols.astype(np.int32), indptr.astype(np.int32)),
+        shape=(n, n),
     )
-    A.data[:] = 1  # duplicates summed by the constructor
-    A.sum_duplicates()
-    A.data[:] = 1
-    return A
 
 
 def ring_adjacency(adjacency: sp.csr_matrix, depth: int) -> sp.csr_matrix:

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import ConfigError
-from .neighbourhood import degrees, vertex_adjacency
+from .neighbourhood import degrees, unique_edges, vertex_adjacency
 from .registry import class_registrar
 
 _OPERATORS: dict[str, type[NeighbourhoodOperator]] = {}
@@ -119,20 +119,51 @@ def _radii(points: np.ndarray) -> np.ndarray:
 
 @register_operator("mean")
 class MeanOperator(NeighbourhoodOperator):
-    """Mean ``r`` of the ring-1 neighbours, the vertex itself excluded (eq 11)."""
+    """Mean ``r`` of the ring-1 neighbours, the vertex itself excluded (eq 11).
+
+    Kept as the edge list: ``H`` is two weighted bincounts over the edges, and the
+    sparse matrices (``support``, ``radial_weights_t``) are built only if asked for
+    (POA and embedding need them, detection does not).
+    """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
-        A = vertex_adjacency(faces, vertices.shape[0])
-        self.support = A
-        self._matrix = A.astype(np.float64).tocsr()
-        deg = degrees(A)
+        n = vertices.shape[0]
+        self._n = n
+        self._u, self._v = unique_edges(faces, n)
+        deg = np.bincount(self._u, minlength=n) + np.bincount(self._v, minlength=n)
         self.valid = deg > 0
         with np.errstate(divide="ignore"):
             self._inv_degree = np.where(self.valid, 1.0 / np.maximum(deg, 1), np.nan)
-        self.radial_weights_t = (self._matrix.T @ sp.diags(np.where(self.valid, self._inv_degree, 0))).tocsr()
+        self._support: sp.csr_matrix | None = None
+        self._weights_t: sp.csr_matrix | None = None
+
+    @property
+    def support(self) -> sp.csr_matrix:
+        if self._support is None:
+            n, u, v = self._n, self._u, self._v
+            A = sp.csr_matrix(
+                (np.ones(2 * u.size, dtype=np.int8), (np.concatenate((u, v)), np.concatenate((v, u)))),
+                shape=(n, n),
+            )
+            A.sort_indices()
+            self._support = A
+        return self._support
+
+    @property
+    def radial_weights_t(self) -> sp.csr_matrix:
+        """``W.T`` for ``W = D⁻¹ A``; ``A`` is symmetric, so ``W.T[i, j] = A[i, j] / deg(j)``."""
+        if self._weights_t is None:
+            A = self.support
+            self._weights_t = sp.csr_matrix(
+                (np.nan_to_num(self._inv_degree)[A.indices], A.indices, A.indptr), shape=A.shape
+            )
+        return self._weights_t
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
-        return (self._matrix @ _radii(points)) * self._inv_degree  # eq 11
+        r = _radii(points)
+        n, u, v = self._n, self._u, self._v
+        total = np.bincount(u, weights=r[v], minlength=n) + np.bincount(v, weights=r[u], minlength=n)
+        return total * self._inv_degree  # eq 11
 
 
 def _row_medians(indptr: np.ndarray, indices: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -222,3 +222,34 @@ def test_poa_vectorised_labelling_equals_appendix_a_loop(small_bunny, n_marks):
 def test_unknown_scheme_parameter_is_a_config_error(small_bunny):
     with pytest.raises(ConfigError, match="colour"):
         meshmark.embed(small_bunny, key="a-long-enough-key-2026", scheme="spoa", colour="red")
+
+
+@pytest.mark.parametrize("n", [1, 7, 8, 9, 100, 5000])
+def test_range_counter_matches_brute_force(n):
+    from meshmark.schemes.spoa import RangeCounter
+
+    rng = np.random.default_rng(n)
+    d = rng.normal(size=n)
+    d[rng.random(n) < 0.1] = 0.0  # ties
+    counter = RangeCounter(d)
+    lo = rng.integers(0, n + 1, 400)
+    hi = np.minimum(lo + rng.integers(0, max(n // 3, 2), 400), n)
+    q = rng.integers(0, n + 1, 400)
+    expected = [int(np.sum(counter.rank[a:b] < k)) for a, b, k in zip(lo, hi, q, strict=True)]
+    assert counter.count_below(lo, hi, q).tolist() == expected
+    # the ranks order d: rank < searchsorted(values, τ, "left") ⇔ d < τ
+    tau = 0.3
+    k = np.searchsorted(counter.values, tau, side="left")
+    assert counter.count_below(np.array([0]), np.array([n]), np.array([k]))[0] == np.sum(d < tau)
+
+
+def test_detect_many_equals_detect(spoa_marked):
+    spoa = get_scheme("spoa")
+    marked, _ = spoa_marked
+    keys = [SPOA_KEY, "wrong-key-000001", "wrong-key-000002"]
+    many = spoa.detect_many(marked, keys, n_reference=32)
+    for key, result in zip(keys, many, strict=True):
+        single = spoa.detect(marked, key, n_reference=32)
+        assert result.score == pytest.approx(single.score, rel=1e-12, abs=1e-12)
+        assert result.ratio == single.ratio and result.orientation == single.orientation
+    assert [r.detected for r in many] == [True, False, False]

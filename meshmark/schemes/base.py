@@ -188,39 +188,73 @@ class Scheme(ABC):
         p_fa : float
             False-alarm rate of the decision, in (0, 0.5).
         """
+        return self.detect_many(mesh, [key], n_reference=n_reference, p_fa=p_fa, prepared=prepared)[0]
+
+    def detect_many(
+        self,
+        mesh: Mesh | Any,
+        keys: Sequence[Key],
+        *,
+        n_reference: int = DEFAULT_N_REFERENCE,
+        p_fa: float = DEFAULT_P_FA,
+        prepared: Any = None,
+    ) -> list[DetectionResult]:
+        """:meth:`detect` for several claimed keys on one mesh, in one vectorised call.
+
+        The reference keys are scored once and shared: every result equals what
+        :meth:`detect` returns for that key alone (the reference keys are never a
+        claimed key; a reference key that equals one is skipped for all).
+
+        Examples
+        --------
+        >>> from meshmark import data, get_scheme
+        >>> spoa = get_scheme("spoa")
+        >>> marked, _ = spoa.embed(data.load("bunny-small"), "alice-0123456789")
+        >>> [r.detected for r in spoa.detect_many(marked, ["alice-0123456789", "bob-0123456789"])]
+        [True, False]
+        """
         if not 0.0 < p_fa < 0.5:
             raise ConfigError(f"p_fa must be in (0, 0.5), got {p_fa!r}")
         if n_reference < 16:
             raise ConfigError(f"n_reference must be at least 16, got {n_reference!r}")
-        claimed = canonical_key(key)
+        claimed = [canonical_key(key) for key in keys]
+        if not claimed:
+            return []
         if prepared is None:
             prepared = self.prepare(mesh)
-        refs = [k for k in reference_keys(n_reference + 1) if k != claimed][:n_reference]
-        ratios, orient = self.best_orientation(prepared, [claimed, *refs])
+        taken = set(claimed)
+        refs = [k for k in reference_keys(n_reference + len(taken)) if k not in taken][:n_reference]
+        ratios, orient = self.best_orientation(prepared, [*claimed, *refs])
         oriented = self._orient(ratios)
-        own, null = oriented[0], oriented[1:]
+        own_all, null = oriented[: len(claimed)], oriented[len(claimed):]
         null = null[np.isfinite(null)]
-        if not np.isfinite(own) or null.size < 2:
+        if not np.all(np.isfinite(own_all)) or null.size < 2:
             raise ConfigError(
                 f"{getattr(mesh, 'name', '<mesh>')}: the key found nothing to score on this mesh "
                 "(too few usable vertices for the scheme's parameters)"
             )
         mean, std = float(null.mean()), float(null.std(ddof=1))
-        z = (own - mean) / std if std > 0 else (math.inf if own > mean else 0.0)
         threshold = float(ndtri(1.0 - p_fa))
-        return DetectionResult(
-            scheme=self.name,
-            score=float(z),
-            detected=bool(z > threshold),
-            threshold=threshold,
-            p_fa=float(p_fa),
-            p_value=float(ndtr(-z)),
-            p_value_empirical=float((np.sum(null >= own) + 1) / (null.size + 1)),
-            ratio=float(ratios[0]),
-            raw_score=float(own),
-            orientation="+z" if orient[0] == 0 else "-z",
-            null_mean=mean,
-            null_std=std,
-            n_reference=int(null.size),
-            details=self.info(prepared),
-        )
+        details = self.info(prepared)
+        results = []
+        for i, own in enumerate(own_all):
+            z = (own - mean) / std if std > 0 else (math.inf if own > mean else 0.0)
+            results.append(
+                DetectionResult(
+                    scheme=self.name,
+                    score=float(z),
+                    detected=bool(z > threshold),
+                    threshold=threshold,
+                    p_fa=float(p_fa),
+                    p_value=float(ndtr(-z)),
+                    p_value_empirical=float((np.sum(null >= own) + 1) / (null.size + 1)),
+                    ratio=float(ratios[i]),
+                    raw_score=float(own),
+                    orientation="+z" if orient[i] == 0 else "-z",
+                    null_mean=mean,
+                    null_std=std,
+                    n_reference=int(null.size),
+                    details=dict(details),
+                )
+            )
+        return results

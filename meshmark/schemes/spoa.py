@@ -42,37 +42,49 @@ from .common import cached_operator, make_report, radial_move, scheme_frame
 class RangeCounter:
     """Counts ``#{i in [lo, hi) : d_i > τ}`` for many ranges at once, exactly.
 
-    ``d`` is in θ order.  Ranks of ``d`` are stored block-sorted (blocks of ``B`` positions),
-    so a range costs one binary search per whole block plus ≤ 2B comparisons at its ends,
-    instead of one comparison per member: scoring hundreds of keys stays cheap.
+    ``d`` is in θ order.  Its ranks are stored sorted within blocks of ``B`` positions
+    (``B`` a power of two), so a range costs a branch-free binary search of ``log2 B``
+    steps per whole block plus ≤ 2B comparisons at its ends, instead of one comparison
+    per member: scoring hundreds of keys stays cheap.
     """
 
     def __init__(self, d: np.ndarray) -> None:
         n = d.size
         self.n = n
         self.block = int(max(8, 2 ** round(np.log2(max(np.sqrt(n / 128.0), 1.0)))))
-        order = np.argsort(d, kind="stable")
+        order = np.argsort(d)  # tie order is irrelevant: counts compare values
         self.values = d[order]
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[order] = np.arange(n)
-        block_id = np.arange(n) // self.block
-        self.keys = np.sort(block_id * n + self.rank)
+        n_blocks = -(-n // self.block)
+        padded = np.full(n_blocks * self.block, n, dtype=np.int64)  # padding is never < q
+        padded[:n] = self.rank
+        self.block_sorted = np.sort(padded.reshape(n_blocks, self.block), axis=1).ravel()
+
+    def _count_in_blocks(self, blocks: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """``#{rank < q}`` in each of ``blocks``: binary search in the block's sorted ranks."""
+        B, flat = self.block, self.block_sorted
+        base = blocks * B
+        pos = np.zeros(blocks.size, dtype=np.int64)
+        step = B // 2
+        while step:
+            candidate = pos + step
+            pos = np.where(flat[base + candidate - 1] < q, candidate, pos)
+            step //= 2
+        return pos + (flat[base + pos] < q)
 
     def count_below(self, lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``#{i in [lo, hi) : rank_i < q}`` per range."""
-        B, n = self.block, self.n
+        B = self.block
         first = -(-lo // B)  # first whole block
         last = hi // B  # one past the last whole block
         whole = np.maximum(last - first, 0)
         out = np.zeros(lo.size, dtype=np.int64)
-        if whole.sum():
+        n_whole = int(whole.sum())
+        if n_whole:
             rows = np.repeat(np.arange(lo.size), whole)
-            blocks = np.repeat(first - np.cumsum(whole) + whole, whole) + np.arange(int(whole.sum()))
-            needles = blocks * n + q[rows]
-            order = np.argsort(needles, kind="stable")  # sorted needles search much faster
-            found = np.empty_like(needles)
-            found[order] = np.searchsorted(self.keys, needles[order])
-            found -= blocks * B
+            blocks = np.repeat(first - np.cumsum(whole) + whole, whole) + np.arange(n_whole)
+            found = self._count_in_blocks(blocks, q[rows])
             out += np.bincount(rows, weights=found, minlength=lo.size).astype(np.int64)
         # ends: [lo, first·B) and [last·B, hi), or all of [lo, hi) inside one block
         inside = whole == 0
@@ -92,7 +104,11 @@ class RangeCounter:
 
 @dataclass
 class SpoaPrepared:
-    """Per-mesh detection state: ``d_r`` sorted by θ for both axis signs."""
+    """Per-mesh detection state: ``d_r`` sorted by θ for both axis signs.
+
+    Orientation 1 (−z) is orientation 0 reversed: position ``i`` of one is position
+    ``n − 1 − i`` of the other, so one range counter serves both.
+    """
 
     theta_sorted: tuple[np.ndarray, np.ndarray]
     d_sorted: tuple[np.ndarray, np.ndarray]
@@ -100,13 +116,14 @@ class SpoaPrepared:
     n_valid: int
     n_unused: int
     name: str
-    _counters: list = field(default_factory=lambda: [None, None], repr=False)
+    _counter: RangeCounter | None = field(default=None, repr=False)
 
-    def counter(self, orientation: int) -> RangeCounter:
-        """Block-sorted range counter of one orientation, built on first use."""
-        if self._counters[orientation] is None:
-            self._counters[orientation] = RangeCounter(self.d_sorted[orientation])
-        return self._counters[orientation]
+    @property
+    def counter(self) -> RangeCounter:
+        """Block-sorted range counter of orientation 0, built on first use."""
+        if self._counter is None:
+            self._counter = RangeCounter(self.d_sorted[0])
+        return self._counter
 
 
 def _prefix_sums(d: np.ndarray) -> np.ndarray:
@@ -270,7 +287,7 @@ class SPOA(Scheme):
         d = r - op(points)  # eq 16
         valid = op.valid & np.isfinite(d) & np.isfinite(theta)
         th, dv = theta[valid], d[valid]
-        order = np.argsort(th, kind="stable")
+        order = np.argsort(th)  # ties in θ always fall in the same interval
         th, dv = th[order], dv[order]
         flipped_t, flipped_d = (math.pi - th)[::-1].copy(), dv[::-1].copy()  # Sec. 3.3: −z
         return SpoaPrepared(
@@ -333,14 +350,17 @@ class SPOA(Scheme):
             lo_u, hi_u, cnt_u = lo[use], hi[use], count[use]
             thr = np.where(w > 0, b * s_l, b * s_r)[use]
             plus = w[use] > 0
-            counter = prepared.counter(o)
+            counter = prepared.counter
             # w = +1: #(d_r > bσ_l) = N − #(d_r ≤ bσ_l); w = −1: #(d_r < −bσ_r)   (eq 26)
             q = np.where(
                 plus,
                 np.searchsorted(counter.values, thr, side="right"),
                 np.searchsorted(counter.values, -thr, side="left"),
             )
-            below = counter.count_below(lo_u, hi_u, q)
+            n = counter.n
+            # orientation 1 is orientation 0 reversed: [lo, hi) there is [n − hi, n − lo) here
+            ranges = (lo_u, hi_u) if o == 0 else (n - hi_u, n - lo_u)
+            below = counter.count_below(*ranges, q)
             tail = np.where(plus, cnt_u - below, below)
             ratio = tail / cnt_u  # eq 26
             k_use = key_of[use]
@@ -369,7 +389,10 @@ class SPOA(Scheme):
             H = op(V - frame.centre)
             member = self._membership(theta, r - H, op.valid, starts, w)
             idx = np.flatnonzero(member >= 0)
-            idx = idx[np.argsort(member[idx], kind="stable")]  # members grouped by interval
+            label = member[idx]
+            if starts.size < np.iinfo(np.int16).max:
+                label = label.astype(np.int16)  # numpy's stable sort of 16-bit ints is a radix sort
+            idx = idx[np.argsort(label, kind="stable")]  # members grouped by interval
             position = np.full(V.shape[0], -1)
             position[idx] = np.arange(idx.size)
             j = member[idx]
