@@ -407,3 +407,17 @@ def test_same_rows_for_serial_local_processes_and_dask(tmp_path):
     # ring-1 mean operator on this small mesh: z ~ 1-2 at 20 %, see METHOD.md)
     noisy = reference[(reference.key_kind == "correct") & (reference.attack == "noise")]
     assert (noisy["zscore"] > 3).all()
+
+
+def _blas_thread_setting(_task: int) -> str | None:
+    return os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+def test_local_workers_start_single_threaded(monkeypatch):
+    # the pool spawns lazily: the one-thread environment must outlive its constructor
+    from experiments.executors import run_tasks
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    seen = [result for _, result in run_tasks(_blas_thread_setting, [0, 1, 2], kind="local", workers=2)]
+    assert seen == ["1", "1", "1"]
+    assert "OPENBLAS_NUM_THREADS" not in os.environ  # and the parent's is restored
