@@ -53,6 +53,18 @@ class Frame:
         lam = self.eigenvalues
         return float((lam[0] - lam[1]) / lam[0]) if lam[0] > 0 else 0.0
 
+    def polar(self, vertices: np.ndarray, flip: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``(r, θ)`` of :meth:`spherical` without the azimuth (SPOA needs no φ)."""
+        d = np.asarray(vertices, dtype=np.float64) - self.centre
+        z = d @ self.axes[0]
+        if flip:
+            z = -z
+        r = np.sqrt(np.einsum("ij,ij->i", d, d))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            theta = np.arccos(np.clip(z / r, -1.0, 1.0))  # eq 2
+        theta[r == 0] = np.nan
+        return r, theta
+
     def spherical(self, vertices: np.ndarray, flip: bool = False):
         """Spherical coordinates ``(r, θ, φ)`` of ``vertices`` in this frame (eq 2).
 
@@ -184,7 +196,7 @@ def canonical_frame(
             "(a near-spherical object, Sec. 5); lower min_eigengap to proceed at your own risk"
         )
     # Deterministic sign: positive third moment along the axis (detection tries both).
-    along = (V - centre) @ vec[0]
+    along = V @ vec[0] - centre @ vec[0]
     if np.dot(along * along, along) < 0:
         vec[0] = -vec[0]
     vec[2] = np.cross(vec[0], vec[1])  # right-handed

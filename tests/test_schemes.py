@@ -253,3 +253,25 @@ def test_detect_many_equals_detect(spoa_marked):
         assert result.score == pytest.approx(single.score, rel=1e-12, abs=1e-12)
         assert result.ratio == single.ratio and result.orientation == single.orientation
     assert [r.detected for r in many] == [True, False, False]
+
+
+def test_spoa_embed_report_reads_the_marked_mesh_as_detection_does(bunny, spoa_marked):
+    # the report reuses the last embedding round's state; it must equal a fresh prepare
+    spoa = get_scheme("spoa")
+    marked, report = spoa_marked
+    fresh = spoa.interval_ratios(spoa.prepare(marked), SPOA_KEY, 0)
+    assert report.details["interval_ratios"] == [None if np.isnan(x) else float(x) for x in fresh]
+    assert report.converged
+
+
+@pytest.mark.parametrize("t_deg", [0.5, 1.4, 7.0])
+def test_interval_lookup_equals_searchsorted(t_deg):
+    spoa = get_scheme("spoa", t_deg=t_deg, eps_deg=t_deg / 2)
+    rng = np.random.default_rng(1)
+    for k in range(50):
+        starts, _ = spoa.intervals(f"key-{k}")
+        theta = np.concatenate(
+            [rng.uniform(0, np.pi, 2000), starts, starts + spoa.t, np.nextafter(starts, -1), [0.0, np.pi]]
+        )
+        expected = np.searchsorted(starts, theta, side="right") - 1
+        assert np.array_equal(spoa._interval_lookup(starts, theta), expected)

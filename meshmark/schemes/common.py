@@ -30,10 +30,10 @@ def radial_move(
     """
     v = vertices[index]
     ray = v - anchor
-    ray_len = np.linalg.norm(ray, axis=1)
+    ray_len = np.sqrt(np.einsum("ij,ij->i", ray, ray))
     unit = ray / ray_len[:, None]
     rel = v - frame.centre
-    r_now = np.linalg.norm(rel, axis=1)
+    r_now = np.sqrt(np.einsum("ij,ij->i", rel, rel))
     cosine = np.einsum("ij,ij->i", unit, rel) / r_now
     step = (new_radius - r_now) / cosine
     vertices[index] = anchor + unit * (ray_len + step)[:, None]

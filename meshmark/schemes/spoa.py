@@ -282,10 +282,12 @@ class SPOA(Scheme):
 
     def _prepare_with(self, mesh: Mesh, op) -> SpoaPrepared:
         frame = self._frame(mesh.vertices, mesh.faces, mesh.name)
-        points = mesh.vertices - frame.centre
-        r, theta, _ = frame.spherical(mesh.vertices)
-        d = r - op(points)  # eq 16
-        valid = op.valid & np.isfinite(d) & np.isfinite(theta)
+        r, theta = frame.polar(mesh.vertices)
+        return self._prepared_from(theta, r - op(mesh.vertices - frame.centre), op.valid, mesh.name)  # eq 16
+
+    @staticmethod
+    def _prepared_from(theta: np.ndarray, d: np.ndarray, valid: np.ndarray, name: str) -> SpoaPrepared:
+        valid = valid & np.isfinite(d) & np.isfinite(theta)
         th, dv = theta[valid], d[valid]
         order = np.argsort(th)  # ties in θ always fall in the same interval
         th, dv = th[order], dv[order]
@@ -296,7 +298,7 @@ class SPOA(Scheme):
             prefix=(_prefix_sums(dv), _prefix_sums(flipped_d)),
             n_valid=int(valid.sum()),
             n_unused=int((~valid).sum()),
-            name=mesh.name,
+            name=name,
         )
 
     def info(self, prepared: SpoaPrepared) -> dict:
@@ -327,10 +329,14 @@ class SPOA(Scheme):
         lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(theta, prefix, starts)
         out = np.full(starts.size, np.nan)
         b = self._params["b"]
-        for j in np.flatnonzero(self._usable(hi - lo, n_neg, n_pos, w)):
-            seg = d[lo[j]:hi[j]]
-            tail = seg > b * s_l[j] if w[j] > 0 else seg < -b * s_r[j]
-            out[j] = tail.mean()
+        use = np.flatnonzero(self._usable(hi - lo, n_neg, n_pos, w))
+        size = hi[use] - lo[use]
+        rows = np.repeat(np.arange(use.size), size)
+        members = np.repeat(lo[use] - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
+        thr = np.where(w[use] > 0, b * s_l[use], -b * s_r[use])
+        seg, limit, plus = d[members], thr[rows], w[use][rows] > 0
+        tail = np.where(plus, seg > limit, seg < limit)  # eq 26: d_r > bσ_l, or d_r < −bσ_r
+        out[use] = np.bincount(rows, weights=tail, minlength=use.size) / size
         return out
 
     def ratios_by_orientation(self, prepared: SpoaPrepared, keys: Sequence[Key]) -> np.ndarray:
@@ -382,10 +388,11 @@ class SPOA(Scheme):
         converged = False
         history: list[int] = []
         passes = 0
+        final = None
         # Outer rounds: the frame and the interval membership of the mesh being marked.
         # Inner passes: G1/G2 re-applied with H and σ recomputed, membership frozen.
         while passes < p["max_iterations"] and not converged:
-            r, theta, _ = frame.spherical(V)
+            r, theta = frame.polar(V)
             H = op(V - frame.centre)
             member = self._membership(theta, r - H, op.valid, starts, w)
             idx = np.flatnonzero(member >= 0)
@@ -414,7 +421,8 @@ class SPOA(Scheme):
                     break
                 target = H[move] + wc[tail] * deposit * thr[tail]  # land inside (0, bσ)
                 radial_move(V, move, target, anchor, frame)
-                r_new = np.linalg.norm(V[move] - frame.centre, axis=1)
+                moved = V[move] - frame.centre
+                r_new = np.sqrt(np.einsum("ij,ij->i", moved, moved))
                 delta = r_new - r[move]
                 r[move] = r_new
                 H, touched = op.update(H, V - frame.centre if op.radial_weights_t is None else None,
@@ -427,13 +435,18 @@ class SPOA(Scheme):
                 sums.replace(j[where], d[where], r[changed] - H[changed])
                 d[where] = r[changed] - H[changed]
                 # only intervals with a changed member have a new σ or a new d_r: check those
-                hit = np.unique(j[where])
+                hit_mask = np.zeros(starts.size, dtype=bool)
+                hit_mask[j[where]] = True
+                hit = np.flatnonzero(hit_mask)
                 lo, hi = bounds[hit], bounds[hit + 1]
                 size = hi - lo
                 check = np.repeat(lo - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
-            frame = self._frame(V, F, mesh.name)
+            if converged:  # nothing moved since this round's frame, r, θ and H
+                final = self._prepared_from(theta, r - H, op.valid, mesh.name)  # eq 16
+            else:
+                frame = self._frame(V, F, mesh.name)
         marked = mesh.with_vertices(V, note=f"spoa watermark ({passes} passes)")
-        prepared = self._prepare_with(marked, op)
+        prepared = final if final is not None else self._prepare_with(marked, op)
         per_interval = self.interval_ratios(prepared, key, 0)
         n_usable = int(np.isfinite(per_interval).sum())
         if n_usable < 4:
@@ -457,10 +470,24 @@ class SPOA(Scheme):
         )
         return marked, report
 
+    def _interval_lookup(self, starts: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """``searchsorted(starts, θ, "right") − 1`` through a table of cells of width t.
+
+        Starts are more than ``t`` apart, so a cell holds at most one start and the
+        answer is the table's entry or the next one (~5x faster than searchsorted).
+        """
+        n_cells = int(math.pi / self.t) + 2
+        edges = np.arange(n_cells + 1) * self.t
+        table = np.searchsorted(starts, edges, side="right") - 1
+        padded = np.append(starts, np.inf)
+        cell = np.minimum((theta / self.t).astype(np.int64), n_cells)
+        j = table[cell]
+        return j + (padded[j + 1] <= theta)
+
     def _membership(self, theta, d, valid, starts, w):
         """Interval index of each vertex: −1 outside labelled, usable intervals."""
         ok = valid & np.isfinite(theta) & np.isfinite(d)
-        j = np.searchsorted(starts, theta, side="right") - 1
+        j = self._interval_lookup(starts, np.where(ok, theta, 0.0))
         inside = ok & (j >= 0)
         jj = np.where(inside, j, 0)
         inside &= theta < starts[jj] + self.t
