@@ -109,7 +109,11 @@ class NeighbourhoodOperator(ABC):
         counts = hi - lo
         flat = np.repeat(lo - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
         targets = Wt.indices[flat]
-        np.add.at(H, targets, Wt.data[flat] * np.repeat(delta_r, counts))
+        change = Wt.data[flat] * np.repeat(delta_r, counts)
+        if targets.size > H.size // 16:  # many moves: one bincount beats np.add.at
+            H += np.bincount(targets, weights=change, minlength=H.size)
+        else:
+            np.add.at(H, targets, change)
         return H, targets
 
 
@@ -141,12 +145,12 @@ class MeanOperator(NeighbourhoodOperator):
     def support(self) -> sp.csr_matrix:
         if self._support is None:
             n, u, v = self._n, self._u, self._v
-            A = sp.csr_matrix(
-                (np.ones(2 * u.size, dtype=np.int8), (np.concatenate((u, v)), np.concatenate((v, u)))),
-                shape=(n, n),
-            )
-            A.sort_indices()
-            self._support = A
+            keys = np.concatenate((u * n + v, v * n + u))
+            keys.sort()  # CSR order; cheaper than scipy's COO conversion
+            rows = keys // n
+            indptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int32)
+            cols = (keys - rows * n).astype(np.int32)
+            self._support = sp.csr_matrix((np.ones(keys.size, dtype=np.int8), cols, indptr), shape=(n, n))
         return self._support
 
     @property
