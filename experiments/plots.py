@@ -169,11 +169,62 @@ def draw_histograms(trials: pd.DataFrame, out_dir: Path) -> list[str]:
     return paths
 
 
+def draw_eer_by_level(table: pd.DataFrame, out_dir: Path) -> list[str]:
+    """EER against attack level, one curve per scheme setting, one panel per attack.
+
+    ``table`` is :func:`experiments.tables.summarise`'s output.  The curve is the median
+    over meshes of the Gaussian EER of ``D_w`` against wrong keys on the attacked original
+    (solid) and on the mesh marked with another key (dashed); values below the axis floor
+    are drawn on it.  Written only when the run has more than one setting.
+    """
+    from .tables import compare_settings
+
+    if table["setting"].nunique() < 2:
+        return []
+    plt = _pyplot()
+    eer, _ = compare_settings(table)
+    settings = list(dict.fromkeys(table["setting"]))
+    attacks = list(dict.fromkeys(eer["attack"]))
+    cols = min(len(attacks), 3)
+    rows = int(np.ceil(len(attacks) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.3 * rows), squeeze=False)
+    for ax in axes.ravel()[len(attacks):]:
+        ax.set_visible(False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, attack in zip(axes.ravel(), attacks, strict=False):
+        part = eer[eer["attack"] == attack]
+        x = np.arange(len(part))
+        for i, setting in enumerate(settings):
+            colour = colours[i % len(colours)]
+            for short, style in (("wo", "-"), ("wm", "--")):
+                y = np.clip(part[f"{setting} {short}"].to_numpy(dtype=float), FLOOR, 1.0)
+                ax.plot(x, y, style, marker="o", markersize=3, color=colour,
+                        label=setting if short == "wo" else None)
+        ax.set_yscale("log")
+        ax.set_ylim(FLOOR / 2, 1.0)
+        ax.set_xticks(x, [str(level) for level in part["level"]], fontsize=7)
+        ax.set_title(attack, fontsize=9)
+        ax.set_ylabel("Gaussian EER (D_w)", fontsize=8)
+        ax.grid(True, which="major", alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="lower right")
+    fig.suptitle("EER against attack level (median over meshes; solid: wrong-original, "
+                 "dashed: wrong-marked)", fontsize=9)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.06, top=0.92, hspace=0.45, wspace=0.3)
+    paths = _save(fig, out_dir / "eer-by-level")
+    plt.close(fig)
+    return paths
+
+
 def draw_all(trials: pd.DataFrame, figures_dir: str | Path) -> list[str]:
     """All figures of a trial table into ``figures_dir``; returns the written paths."""
+    from .tables import summarise
+
     figures_dir = Path(figures_dir)
     figures_dir.mkdir(parents=True, exist_ok=True)
-    return draw_roc(trials, figures_dir) + draw_histograms(trials, figures_dir)
+    paths = draw_roc(trials, figures_dir) + draw_histograms(trials, figures_dir)
+    if trials["setting"].nunique() > 1:
+        paths += draw_eer_by_level(summarise(trials), figures_dir)
+    return paths
 
 
 def redraw(results_dir: str | Path) -> list[str]:

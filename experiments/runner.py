@@ -407,6 +407,9 @@ def run(
         markdown = tables.to_markdown(table, title=f"{config.name}: EER per attack level",
                                       paper=config.paper)
         _write_text_atomic(markdown, out / "table.md")
+        if table["setting"].nunique() > 1:
+            _write_text_atomic(tables.compare_markdown(table, title=f"{config.name}: schemes compared"),
+                               out / "compare.md")
         from .plots import draw_all
 
         drawn = draw_all(trials, out / "figures") if figures else []

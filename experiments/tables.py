@@ -104,6 +104,7 @@ def summarise(trials: pd.DataFrame, paper: str | None = None) -> pd.DataFrame:
         row["snr_db"] = _mean(correct["snr_db"])  # eq 30 as written
         row["snr_db_x2_paper_scale"] = 2.0 * row["snr_db"]
         row["centred_snr_db"] = _mean(correct["centred_snr_db"])
+        row["rms_displacement"] = _mean(correct["embed_rms"]) if "embed_rms" in correct else math.nan
         row["vertices_mean"] = _mean(correct["n_vertices"])
         row["vertices_original_mean"] = _mean(by_kind.get("wrong-original", empty)["n_vertices"])
         row["reached_mean"] = _mean(correct["reached"])
@@ -193,4 +194,76 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
                 cells += [format_gauss(row.get("paper_eer", math.nan)),
                           _num(row.get("paper_snr_db", math.nan), 2)]
             lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+# ---- several scheme settings side by side -------------------------------------------------------
+def compare_settings(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Scheme settings side by side: EER per attack level and distortion per setting.
+
+    Parameters
+    ----------
+    table : DataFrame
+        The output of :func:`summarise`.
+
+    Returns
+    -------
+    (eer, distortion) : (DataFrame, DataFrame)
+        ``eer``: one row per attack and level, columns ``<setting> wo`` / ``<setting> wm``
+        holding the median over meshes of the Gaussian EER of ``D_w`` (eq 33) against
+        wrong keys on the attacked original / marked mesh, and ``meshes`` (how many).
+        ``distortion``: one row per setting and mesh with the mean SNR (eq 30), the centred
+        SNR and the RMS vertex displacement relative to the bounding-box diagonal.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> t = pd.DataFrame({"mesh": ["a", "b"], "setting": ["s", "s"], "attack": ["x", "x"],
+    ...                   "level": ["0.1", "0.1"],
+    ...                   "eer_gauss_ratio_wo": [1e-3, 1e-5], "eer_gauss_ratio_wm": [0.1, 0.2],
+    ...                   "snr_db": [60.0, 62.0], "centred_snr_db": [50.0, 52.0],
+    ...                   "rms_displacement": [1e-4, 2e-4]})
+    >>> eer, distortion = compare_settings(t)
+    >>> float(eer.loc[0, "s wo"]), float(eer.loc[0, "s wm"])
+    (0.000505, 0.15000000000000002)
+    """
+    settings = list(dict.fromkeys(table["setting"]))
+    rows = []
+    for (attack, level), part in table.groupby(["attack", "level"], sort=False):  # table order
+        row: dict[str, Any] = {"attack": attack, "level": level, "meshes": int(part["mesh"].nunique())}
+        for setting in settings:
+            mine = part[part["setting"] == setting]
+            for short in ("wo", "wm"):
+                values = _finite(mine[f"eer_gauss_ratio_{short}"])
+                row[f"{setting} {short}"] = float(np.median(values)) if values.size else math.nan
+        rows.append(row)
+    eer = pd.DataFrame(rows)
+    distortion = (
+        table[table["attack"] == table["attack"].iloc[0]]  # every attack starts from the same embeds
+        .groupby(["setting", "mesh"], sort=False)[["snr_db", "centred_snr_db", "rms_displacement"]]
+        .mean()
+        .reset_index()
+    )
+    return eer, distortion
+
+
+def compare_markdown(table: pd.DataFrame, title: str = "") -> str:
+    """Markdown of :func:`compare_settings`: the EER grid, then the distortion of each setting."""
+    eer, distortion = compare_settings(table)
+    settings = list(dict.fromkeys(table["setting"]))
+    lines = [f"# {title}" if title else "# Scheme comparison", ""]
+    lines.append(
+        "Median over meshes of the Gaussian EER (eq 33) of `D_w`; `wo` = wrong keys on the attacked "
+        "original, `wm` = wrong keys on the attacked mesh marked with another key. Lower is better."
+    )
+    lines += ["", "| attack | level | " + " | ".join(f"{s} wo / wm" for s in settings) + " |"]
+    lines.append("|---|---|" + "---|" * len(settings))
+    for _, row in eer.iterrows():
+        cells = [f"{format_gauss(row[f'{s} wo'])} / {format_gauss(row[f'{s} wm'])}" for s in settings]
+        lines.append(f"| {row['attack']} | {row['level']} | " + " | ".join(cells) + " |")
+    lines += ["", "| setting | mesh | SNR eq 30 dB | centred SNR dB | RMS displacement / diagonal |",
+              "|---|---|---|---|---|"]
+    for _, row in distortion.iterrows():
+        lines.append(f"| {row['setting']} | {row['mesh']} | {_num(row['snr_db'])} | "
+                     f"{_num(row['centred_snr_db'])} | {row['rms_displacement']:.2e} |")
     return "\n".join(lines) + "\n"

@@ -256,7 +256,7 @@ def _trial_rows(
         row.update(facts_row)
         row.update(score)
         if embed is None:
-            row.update(snr_db=math.nan, centred_snr_db=math.nan, embed_ratio=math.nan,
+            row.update(snr_db=math.nan, centred_snr_db=math.nan, embed_rms=math.nan, embed_ratio=math.nan,
                        embed_converged=False, embed_iterations=0, embedded_key="")
         else:
             row.update(embed)
@@ -290,6 +290,7 @@ def run_correct_task(task: dict) -> list[dict]:
         embed = {
             "snr_db": float(report.snr_db),
             "centred_snr_db": float(report.centred_snr_db),
+            "embed_rms": float(report.rms_displacement),
             "embed_ratio": float(report.ratio),
             "embed_converged": bool(report.converged),
             "embed_iterations": int(report.iterations),

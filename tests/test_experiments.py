@@ -421,3 +421,29 @@ def test_local_workers_start_single_threaded(monkeypatch):
     seen = [result for _, result in run_tasks(_blas_thread_setting, [0, 1, 2], kind="local", workers=2)]
     assert seen == ["1", "1", "1"]
     assert "OPENBLAS_NUM_THREADS" not in os.environ  # and the parent's is restored
+
+
+def test_several_settings_give_a_comparison_table_and_figure(tmp_path):
+    path = write_config(
+        tmp_path,
+        scheme=None,
+        schemes=[{"name": "fake-exp", "bump": 0.05}, {"name": "fake-exp", "bump": 0.5}],
+        keys={"correct": 12, "wrong": 12, "seed": 3},
+        attacks=[{"name": "simplify", "levels": [0.0, 0.3]}],
+    )
+    import yaml
+
+    config = yaml.safe_load(path.read_text())
+    del config["scheme"]
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+    out = tmp_path / "out"
+    quiet_run(path, out, figures=True)
+    text = (out / "compare.md").read_text()
+    assert text.count("| simplify |") == 2
+    assert (out / "figures" / "eer-by-level.png").stat().st_size > 0
+    from experiments.tables import compare_settings, summarise
+
+    eer, distortion = compare_settings(summarise(read_trials(out)))
+    weak, strong = [c for c in eer.columns if c.endswith(" wo")]
+    assert (eer[strong] < eer[weak]).all()  # a bump of 0.5 separates better than 0.05
+    assert len(distortion) == 2 and np.isfinite(distortion["snr_db"]).all()
