@@ -34,6 +34,28 @@ def mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1).mean())
 
 
+def _midpoint_split(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One midpoint subdivision: every edge split at its middle, each triangle into four.
+
+    The old vertices keep their indices; the midpoints follow, one per unique edge.
+    """
+    n = vertices.shape[0]
+    F = np.asarray(faces, dtype=np.int64)
+    first = F.ravel()
+    second = F[:, [1, 2, 0]].ravel()
+    keys = np.minimum(first, second) * n + np.maximum(first, second)
+    unique, inverse = np.unique(keys, return_inverse=True)
+    u, v = unique // n, unique % n
+    midpoints = 0.5 * (vertices[u] + vertices[v])
+    m = (n + inverse).reshape(-1, 3)  # midpoints of edges ab, bc, ca
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    ab, bc, ca = m[:, 0], m[:, 1], m[:, 2]
+    new_faces = np.concatenate(
+        [np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))]
+    )
+    return np.vstack([vertices, midpoints]), new_faces
+
+
 @register_attack(
     "subdivide",
     levels=[1, 2],
@@ -44,7 +66,7 @@ def mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     keeps_vertex_order=False,
 )
 def subdivide(mesh: Mesh, level: int, *, seed: int = 0, method: str = "midpoint") -> RawResult:
-    """Subdivision surface by pymeshlab: midpoint, Loop or butterfly.
+    """Subdivision surface: midpoint (numpy), Loop or butterfly (pymeshlab).
 
     Every edge is split (``threshold=PercentageValue(0)``; pymeshlab's default of 1%
     would leave edges shorter than 1% of the diagonal, i.e. nearly all edges of a dense
@@ -61,8 +83,10 @@ def subdivide(mesh: Mesh, level: int, *, seed: int = 0, method: str = "midpoint"
     seed : int
         Unused (deterministic); recorded in the facts.
     method : {"midpoint", "loop", "butterfly"}
-        pymeshlab's ``meshing_surface_subdivision_<method>`` (Loop with its default
-        ``loopweight='Loop'``).
+        ``"midpoint"`` is computed here and accepts any triangle mesh (pymeshlab's
+        midpoint filter refuses non-manifold ones, e.g. the shipped Foot); ``"loop"`` and
+        ``"butterfly"`` are pymeshlab's ``meshing_surface_subdivision_<method>`` (Loop
+        with its default ``loopweight='Loop'``) and need a two-manifold mesh.
 
     Returns
     -------
@@ -81,6 +105,19 @@ def subdivide(mesh: Mesh, level: int, *, seed: int = 0, method: str = "midpoint"
     """
     require_faces("subdivide", mesh)
     method = choice("subdivide", "method", method, SUBDIVISION_METHODS)
+    if method == "midpoint":  # numpy: the same surface, and any triangle mesh (non-manifold too)
+        out_v, out_f = mesh.vertices, mesh.faces
+        for _ in range(int(level)):
+            out_v, out_f = _midpoint_split(out_v, out_f)
+        out_v, out_f = drop_unreferenced(out_v, out_f)
+        face_factor = out_f.shape[0] / mesh.n_faces
+        return out_v, out_f, {
+            "reached": face_factor,
+            "reached_unit": "face count factor",
+            "method": method,
+            "vertex_factor": out_v.shape[0] / mesh.n_vertices,
+            "face_factor": face_factor,
+        }
     out_v, out_f = run_filter(
         "subdivide",
         mesh.vertices,

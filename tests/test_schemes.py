@@ -275,3 +275,36 @@ def test_interval_lookup_equals_searchsorted(t_deg):
         )
         expected = np.searchsorted(starts, theta, side="right") - 1
         assert np.array_equal(spoa._interval_lookup(starts, theta), expected)
+
+
+def test_weighted_range_counter_matches_brute_force():
+    from meshmark.schemes.spoa import RangeCounter
+
+    rng = np.random.default_rng(5)
+    n = 3000
+    d, weights = rng.normal(size=n), rng.uniform(0.1, 3.0, n)
+    counter = RangeCounter(d, weights)
+    lo = rng.integers(0, n + 1, 300)
+    hi = np.minimum(lo + rng.integers(0, 700, 300), n)
+    q = rng.integers(0, n + 1, 300)
+    expected = [weights[a:b][counter.rank[a:b] < k].sum() for a, b, k in zip(lo, hi, q, strict=True)]
+    assert counter.count_below(lo, hi, q, weighted=True) == pytest.approx(expected, rel=1e-10, abs=1e-9)
+
+
+def test_area_weighted_spoa_embeds_detects_and_matches_per_interval(small_bunny):
+    scheme = get_scheme("spoa", interval_weights="area")
+    marked, report = scheme.embed(small_bunny, "area-weighted-key")
+    assert report.ratio < 0.01 and report.converged
+    prepared = scheme.prepare(marked)
+    keys = ["area-weighted-key", *(f"k{i}" for i in range(8))]
+    batch = scheme.ratios_by_orientation(prepared, keys)
+    for i, key in enumerate(keys):
+        for o in (0, 1):
+            assert batch[i, o] == pytest.approx(np.nanmean(scheme.interval_ratios(prepared, key, o)))
+    assert scheme.detect(marked, "area-weighted-key", n_reference=32).detected
+    assert not scheme.detect(small_bunny, "area-weighted-key", n_reference=32).detected
+    # the paper's counts and the weighted shares are different statistics of one mesh
+    plain = get_scheme("spoa").ratios(get_scheme("spoa").prepare(small_bunny), keys[1:])
+    assert not np.allclose(plain, scheme.ratios(scheme.prepare(small_bunny), keys[1:]))
+    with pytest.raises(ConfigError, match="interval_weights"):
+        get_scheme("spoa", interval_weights="volume")

@@ -48,7 +48,7 @@ class RangeCounter:
     per member: scoring hundreds of keys stays cheap.
     """
 
-    def __init__(self, d: np.ndarray) -> None:
+    def __init__(self, d: np.ndarray, weights: np.ndarray | None = None) -> None:
         n = d.size
         self.n = n
         self.block = int(max(8, 2 ** round(np.log2(max(np.sqrt(n / 128.0), 1.0)))))
@@ -59,7 +59,16 @@ class RangeCounter:
         n_blocks = -(-n // self.block)
         padded = np.full(n_blocks * self.block, n, dtype=np.int64)  # padding is never < q
         padded[:n] = self.rank
-        self.block_sorted = np.sort(padded.reshape(n_blocks, self.block), axis=1).ravel()
+        by_block = np.argsort(padded.reshape(n_blocks, self.block), axis=1)
+        self.block_sorted = np.take_along_axis(padded.reshape(n_blocks, self.block), by_block, axis=1).ravel()
+        self.weights = None
+        if weights is not None:  # cumulative weight of the first k sorted members of each block
+            w = np.zeros(n_blocks * self.block)
+            w[:n] = weights
+            w = np.take_along_axis(w.reshape(n_blocks, self.block), by_block, axis=1)
+            self.weights = np.asarray(weights, dtype=np.float64)
+            self.block_cumulative = np.zeros((n_blocks, self.block + 1))
+            np.cumsum(w, axis=1, out=self.block_cumulative[:, 1:])
 
     def _count_in_blocks(self, blocks: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``#{rank < q}`` in each of ``blocks``: binary search in the block's sorted ranks."""
@@ -73,19 +82,26 @@ class RangeCounter:
             step //= 2
         return pos + (flat[base + pos] < q)
 
-    def count_below(self, lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """``#{i in [lo, hi) : rank_i < q}`` per range."""
+    def count_below(
+        self, lo: np.ndarray, hi: np.ndarray, q: np.ndarray, weighted: bool = False
+    ) -> np.ndarray:
+        """``#{i in [lo, hi) : rank_i < q}`` per range; with ``weighted``, the sum of those
+        members' weights instead."""
         B = self.block
         first = -(-lo // B)  # first whole block
         last = hi // B  # one past the last whole block
         whole = np.maximum(last - first, 0)
-        out = np.zeros(lo.size, dtype=np.int64)
+        out = np.zeros(lo.size, dtype=np.float64 if weighted else np.int64)
         n_whole = int(whole.sum())
         if n_whole:
             rows = np.repeat(np.arange(lo.size), whole)
             blocks = np.repeat(first - np.cumsum(whole) + whole, whole) + np.arange(n_whole)
             found = self._count_in_blocks(blocks, q[rows])
-            out += np.bincount(rows, weights=found, minlength=lo.size).astype(np.int64)
+            if weighted:
+                found = self.block_cumulative.ravel()[blocks * (B + 1) + found]
+            out = out + np.bincount(rows, weights=found, minlength=lo.size)
+            if not weighted:
+                out = out.astype(np.int64)
         # ends: [lo, first·B) and [last·B, hi), or all of [lo, hi) inside one block
         inside = whole == 0
         head_end = np.where(inside, hi, np.minimum(first * B, hi))
@@ -96,9 +112,11 @@ class RangeCounter:
             if total:
                 rows = np.repeat(np.arange(lo.size), size)
                 members = np.repeat(start - np.cumsum(size) + size, size) + np.arange(total)
-                out += np.bincount(rows, weights=self.rank[members] < q[rows], minlength=lo.size).astype(
-                    np.int64
-                )
+                hit = self.rank[members] < q[rows]
+                if weighted:
+                    out = out + np.bincount(rows, weights=hit * self.weights[members], minlength=lo.size)
+                else:
+                    out += np.bincount(rows, weights=hit, minlength=lo.size).astype(np.int64)
         return out
 
 
@@ -116,50 +134,80 @@ class SpoaPrepared:
     n_valid: int
     n_unused: int
     name: str
+    #: vertex weights in θ order (``interval_weights="area"``), else None (counts)
+    weights_sorted: tuple[np.ndarray, np.ndarray] | None = None
     _counter: RangeCounter | None = field(default=None, repr=False)
 
     @property
     def counter(self) -> RangeCounter:
         """Block-sorted range counter of orientation 0, built on first use."""
         if self._counter is None:
-            self._counter = RangeCounter(self.d_sorted[0])
+            w = None if self.weights_sorted is None else self.weights_sorted[0]
+            self._counter = RangeCounter(self.d_sorted[0], w)
         return self._counter
 
 
-def _prefix_sums(d: np.ndarray) -> np.ndarray:
-    """Rows: cumulative count and sum of squares of negative, then positive d (length n+1)."""
+def _prefix_sums(d: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Cumulative rows (length n+1): count and sum of squares of negative d, the same for
+    positive d; with weights also the weight of negative, positive and all members, and
+    the squares weighted."""
     neg, pos = d < 0, d > 0
-    rows = np.stack([neg, np.where(neg, d * d, 0.0), pos, np.where(pos, d * d, 0.0)]).astype(float)
-    out = np.zeros((4, d.size + 1))
+    sq = d * d if weights is None else weights * d * d
+    rows = [neg, np.where(neg, sq, 0.0), pos, np.where(pos, sq, 0.0)]
+    if weights is not None:
+        rows += [np.where(neg, weights, 0.0), np.where(pos, weights, 0.0), weights]
+    rows = np.stack(rows).astype(float)
+    out = np.zeros((rows.shape[0], d.size + 1))
     np.cumsum(rows, axis=1, out=out[:, 1:])
     return out
 
 
+def _side_sigmas(n_neg, ss_neg, n_pos, ss_pos, w_neg=None, w_pos=None):
+    """One-sided deviations, eq 17–18; weighted: the weighted mean square times n/(n−1)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if w_neg is None:
+            return np.sqrt(ss_neg / (n_neg - 1)), np.sqrt(ss_pos / (n_pos - 1))  # eq 17, 18
+        return (np.sqrt(ss_neg / w_neg * n_neg / (n_neg - 1)),
+                np.sqrt(ss_pos / w_pos * n_pos / (n_pos - 1)))
+
+
 class _SideSums:
     """Per-interval counts and sums of squares of negative and positive ``d_r``, kept up
-    to date as a few members change (eq 17–18)."""
+    to date as a few members change (eq 17–18); with vertex weights also the weight of
+    each side, and the squares weighted."""
 
-    def __init__(self, interval: np.ndarray, d: np.ndarray, n_intervals: int) -> None:
+    def __init__(self, interval: np.ndarray, d: np.ndarray, n_intervals: int,
+                 weights: np.ndarray | None = None) -> None:
         self.n = n_intervals
-        self.values = np.zeros((4, n_intervals))
-        self._add(interval, d, 1.0)
+        self.weighted = weights is not None
+        self.values = np.zeros((6 if self.weighted else 4, n_intervals))
+        self._add(interval, d, 1.0, weights)
 
-    def _add(self, interval: np.ndarray, d: np.ndarray, sign: float) -> None:
+    def _add(self, interval: np.ndarray, d: np.ndarray, sign: float, weights: np.ndarray | None) -> None:
         neg, pos = d < 0, d > 0
-        sq = d * d
-        for row, weights in enumerate((neg, np.where(neg, sq, 0.0), pos, np.where(pos, sq, 0.0))):
-            self.values[row] += sign * np.bincount(interval, weights=weights, minlength=self.n)
+        sq = d * d if weights is None else weights * d * d
+        rows = [neg, np.where(neg, sq, 0.0), pos, np.where(pos, sq, 0.0)]
+        if weights is not None:
+            rows += [np.where(neg, weights, 0.0), np.where(pos, weights, 0.0)]
+        for row, values in enumerate(rows):
+            self.values[row] += sign * np.bincount(interval, weights=values, minlength=self.n)
 
-    def replace(self, interval: np.ndarray, old: np.ndarray, new: np.ndarray) -> None:
-        self._add(interval, old, -1.0)
-        self._add(interval, new, 1.0)
+    def replace(self, interval: np.ndarray, old: np.ndarray, new: np.ndarray,
+                weights: np.ndarray | None = None) -> None:
+        self._add(interval, old, -1.0, weights)
+        self._add(interval, new, 1.0, weights)
 
     def sigmas(self) -> tuple[np.ndarray, np.ndarray]:
-        n_neg, ss_neg, n_pos, ss_pos = self.values
-        with np.errstate(invalid="ignore", divide="ignore"):
-            s_l = np.sqrt(np.maximum(ss_neg, 0) / (np.rint(n_neg) - 1))  # eq 17
-            s_r = np.sqrt(np.maximum(ss_pos, 0) / (np.rint(n_pos) - 1))  # eq 18
-        return s_l, s_r
+        v = self.values
+        n_neg, n_pos = np.rint(v[0]), np.rint(v[2])
+        ss_neg, ss_pos = np.maximum(v[1], 0), np.maximum(v[3], 0)
+        if not self.weighted:
+            return _side_sigmas(n_neg, ss_neg, n_pos, ss_pos)
+        return _side_sigmas(n_neg, ss_neg, n_pos, ss_pos, v[4], v[5])
+
+
+#: ``count``: the paper's tail shares N(I_r)/N(I); ``area``: shares of surface (beyond the paper)
+INTERVAL_WEIGHTS = ("count", "area")
 
 
 @register_scheme("spoa")
@@ -188,6 +236,10 @@ class SPOA(Scheme):
         ``"vertex"`` is the paper's; the others are beyond the paper.
     min_eigengap : float
         See :func:`meshmark.frame.canonical_frame`.
+    interval_weights : {"count", "area"}
+        ``"count"`` is the paper's: tail shares and σ count vertices (eq 17–18, 26).
+        ``"area"`` (beyond the paper) weights each vertex by its one-third ring area, so
+        that shares measure surface rather than sampling.
 
     Examples
     --------
@@ -215,6 +267,7 @@ class SPOA(Scheme):
         min_interval_vertices: int = 8,
         frame: str = "vertex",
         min_eigengap: float = 1e-3,
+        interval_weights: str = "count",
     ) -> None:
         if not 0 < t_deg < 90:
             raise ConfigError(f"spoa: t_deg must be in (0, 90) degrees, got {t_deg!r}")
@@ -230,6 +283,9 @@ class SPOA(Scheme):
             raise ConfigError(f"spoa: min_interval_vertices must be >= 3, got {min_interval_vertices!r}")
         if frame not in FRAME_KINDS:
             raise ConfigError(f"spoa: frame must be one of {', '.join(FRAME_KINDS)}, got {frame!r}")
+        if interval_weights not in INTERVAL_WEIGHTS:
+            choices = ", ".join(INTERVAL_WEIGHTS)
+            raise ConfigError(f"spoa: interval_weights must be one of {choices}, got {interval_weights!r}")
         self.t = math.radians(float(t_deg))
         self.eps = math.radians(float(eps_deg))
         self._params = {
@@ -243,6 +299,7 @@ class SPOA(Scheme):
             "min_interval_vertices": int(min_interval_vertices),
             "frame": frame,
             "min_eigengap": float(min_eigengap),
+            "interval_weights": interval_weights,
         }
 
     # ---- key -> intervals ------------------------------------------------------------
@@ -283,22 +340,44 @@ class SPOA(Scheme):
     def _prepare_with(self, mesh: Mesh, op) -> SpoaPrepared:
         frame = self._frame(mesh.vertices, mesh.faces, mesh.name)
         r, theta = frame.polar(mesh.vertices)
-        return self._prepared_from(theta, r - op(mesh.vertices - frame.centre), op.valid, mesh.name)  # eq 16
+        d = r - op(mesh.vertices - frame.centre)  # eq 16
+        weights = self._vertex_weights(mesh.vertices, mesh.faces)
+        return self._prepared_from(theta, d, op.valid, mesh.name, weights)
+
+    def _vertex_weights(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray | None:
+        """None for the paper's counts; else one-third ring areas scaled to mean 1 (scale-free)."""
+        if self._params["interval_weights"] == "count":
+            return None
+        from ..ball_operators import vertex_areas
+
+        area = vertex_areas(vertices, faces)
+        mean = area[area > 0].mean() if np.any(area > 0) else 1.0
+        return area / mean
 
     @staticmethod
-    def _prepared_from(theta: np.ndarray, d: np.ndarray, valid: np.ndarray, name: str) -> SpoaPrepared:
+    def _prepared_from(
+        theta: np.ndarray, d: np.ndarray, valid: np.ndarray, name: str, weights: np.ndarray | None = None
+    ) -> SpoaPrepared:
         valid = valid & np.isfinite(d) & np.isfinite(theta)
+        if weights is not None:
+            valid &= weights > 0
         th, dv = theta[valid], d[valid]
         order = np.argsort(th)  # ties in θ always fall in the same interval
         th, dv = th[order], dv[order]
         flipped_t, flipped_d = (math.pi - th)[::-1].copy(), dv[::-1].copy()  # Sec. 3.3: −z
+        w_sorted = None
+        if weights is not None:
+            w = weights[valid][order]
+            w_sorted = (w, w[::-1].copy())
         return SpoaPrepared(
             theta_sorted=(th, flipped_t),
             d_sorted=(dv, flipped_d),
-            prefix=(_prefix_sums(dv), _prefix_sums(flipped_d)),
+            prefix=(_prefix_sums(dv, None if w_sorted is None else w_sorted[0]),
+                    _prefix_sums(flipped_d, None if w_sorted is None else w_sorted[1])),
             n_valid=int(valid.sum()),
             n_unused=int((~valid).sum()),
             name=name,
+            weights_sorted=w_sorted,
         )
 
     def info(self, prepared: SpoaPrepared) -> dict:
@@ -310,10 +389,18 @@ class SPOA(Scheme):
         hi = np.searchsorted(theta, starts + self.t, side="left")
         n_neg = prefix[0, hi] - prefix[0, lo]
         n_pos = prefix[2, hi] - prefix[2, lo]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            sigma_l = np.sqrt((prefix[1, hi] - prefix[1, lo]) / (n_neg - 1))  # eq 17
-            sigma_r = np.sqrt((prefix[3, hi] - prefix[3, lo]) / (n_pos - 1))  # eq 18
+        ss_neg, ss_pos = prefix[1, hi] - prefix[1, lo], prefix[3, hi] - prefix[3, lo]
+        if prefix.shape[0] == 4:
+            sigma_l, sigma_r = _side_sigmas(n_neg, ss_neg, n_pos, ss_pos)  # eq 17, 18
+        else:  # weighted (interval_weights="area")
+            sigma_l, sigma_r = _side_sigmas(n_neg, ss_neg, n_pos, ss_pos,
+                                            prefix[4, hi] - prefix[4, lo], prefix[5, hi] - prefix[5, lo])
         return lo, hi, n_neg, n_pos, sigma_l, sigma_r
+
+    @staticmethod
+    def _interval_mass(prefix: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Members per interval, or their total weight when weighted."""
+        return (hi - lo).astype(float) if prefix.shape[0] == 4 else prefix[6, hi] - prefix[6, lo]
 
     def _usable(self, count, n_neg, n_pos, w):
         side = np.where(w > 0, n_neg, n_pos)
@@ -336,7 +423,12 @@ class SPOA(Scheme):
         thr = np.where(w[use] > 0, b * s_l[use], -b * s_r[use])
         seg, limit, plus = d[members], thr[rows], w[use][rows] > 0
         tail = np.where(plus, seg > limit, seg < limit)  # eq 26: d_r > bσ_l, or d_r < −bσ_r
-        out[use] = np.bincount(rows, weights=tail, minlength=use.size) / size
+        if prepared.weights_sorted is None:
+            out[use] = np.bincount(rows, weights=tail, minlength=use.size) / size
+        else:
+            mass = self._interval_mass(prefix, lo[use], hi[use])
+            weights = prepared.weights_sorted[orientation][members]
+            out[use] = np.bincount(rows, weights=tail * weights, minlength=use.size) / mass
         return out
 
     def ratios_by_orientation(self, prepared: SpoaPrepared, keys: Sequence[Key]) -> np.ndarray:
@@ -366,9 +458,11 @@ class SPOA(Scheme):
             n = counter.n
             # orientation 1 is orientation 0 reversed: [lo, hi) there is [n − hi, n − lo) here
             ranges = (lo_u, hi_u) if o == 0 else (n - hi_u, n - lo_u)
-            below = counter.count_below(*ranges, q)
-            tail = np.where(plus, cnt_u - below, below)
-            ratio = tail / cnt_u  # eq 26
+            weighted = prepared.weights_sorted is not None
+            below = counter.count_below(*ranges, q, weighted=weighted)
+            mass = self._interval_mass(prefix, lo_u, hi_u) if weighted else cnt_u
+            tail = np.where(plus, mass - below, below)
+            ratio = tail / mass  # eq 26 (shares of weight when weighted)
             k_use = key_of[use]
             n_int = np.bincount(k_use, minlength=len(keys))
             with np.errstate(invalid="ignore", divide="ignore"):
@@ -394,7 +488,9 @@ class SPOA(Scheme):
         while passes < p["max_iterations"] and not converged:
             r, theta = frame.polar(V)
             H = op(V - frame.centre)
-            member = self._membership(theta, r - H, op.valid, starts, w)
+            vertex_weights = self._vertex_weights(V, F)  # None: the paper's counts
+            valid = op.valid if vertex_weights is None else op.valid & (vertex_weights > 0)
+            member = self._membership(theta, r - H, valid, starts, w)
             idx = np.flatnonzero(member >= 0)
             label = member[idx]
             if starts.size < np.iinfo(np.int16).max:
@@ -406,7 +502,8 @@ class SPOA(Scheme):
             wj = w[j]
             bounds = np.searchsorted(j, np.arange(starts.size + 1))  # slice of each interval
             d = r[idx] - H[idx]  # eq 16
-            sums = _SideSums(j, d, starts.size)
+            member_weights = None if vertex_weights is None else vertex_weights[idx]
+            sums = _SideSums(j, d, starts.size, member_weights)
             check = np.arange(idx.size)  # members whose tail status may have changed
             for inner in range(p["max_iterations"] - passes):
                 s_l, s_r = sums.sigmas()
@@ -432,7 +529,8 @@ class SPOA(Scheme):
                 flag[touched] = True
                 changed = np.flatnonzero(flag & (position >= 0))
                 where = position[changed]
-                sums.replace(j[where], d[where], r[changed] - H[changed])
+                sums.replace(j[where], d[where], r[changed] - H[changed],
+                             None if member_weights is None else member_weights[where])
                 d[where] = r[changed] - H[changed]
                 # only intervals with a changed member have a new σ or a new d_r: check those
                 hit_mask = np.zeros(starts.size, dtype=bool)
@@ -442,7 +540,7 @@ class SPOA(Scheme):
                 size = hi - lo
                 check = np.repeat(lo - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
             if converged:  # nothing moved since this round's frame, r, θ and H
-                final = self._prepared_from(theta, r - H, op.valid, mesh.name)  # eq 16
+                final = self._prepared_from(theta, r - H, op.valid, mesh.name, vertex_weights)  # eq 16
             else:
                 frame = self._frame(V, F, mesh.name)
         marked = mesh.with_vertices(V, note=f"spoa watermark ({passes} passes)")
