@@ -308,3 +308,17 @@ def test_area_weighted_spoa_embeds_detects_and_matches_per_interval(small_bunny)
     assert not np.allclose(plain, scheme.ratios(scheme.prepare(small_bunny), keys[1:]))
     with pytest.raises(ConfigError, match="interval_weights"):
         get_scheme("spoa", interval_weights="volume")
+
+
+def test_margin_clears_a_band_below_the_detection_threshold(small_bunny):
+    key = "margin-test-key"
+    scheme = get_scheme("spoa-robust", margin=0.8, deposit=0.7)
+    marked, report = scheme.embed(small_bunny, key)
+    assert report.converged
+    # read with a threshold of 0.8·b, the marked mesh still has empty tails
+    stricter = get_scheme("spoa-robust", b=0.6 * 0.8)
+    assert float(stricter.ratios(stricter.prepare(marked), [key])[0]) == 0.0
+    plain, _ = get_scheme("spoa-robust").embed(small_bunny, key)
+    assert float(stricter.ratios(stricter.prepare(plain), [key])[0]) > 0.0  # without the margin: not
+    with pytest.raises(ConfigError, match="margin"):
+        get_scheme("spoa", margin=0.4)  # must exceed deposit (0.5)

@@ -240,6 +240,10 @@ class SPOA(Scheme):
         ``"count"`` is the paper's: tail shares and σ count vertices (eq 17–18, 26).
         ``"area"`` (beyond the paper) weights each vertex by its one-third ring area, so
         that shares measure surface rather than sampling.
+    margin : float in (deposit, 1]
+        Embedding clears ``d_r`` beyond ``margin·b·σ`` instead of ``b·σ`` (1 = the paper;
+        below 1, beyond the paper: a safety band below the detection threshold that an
+        attack must cross before the tail regrows).  Detection is unchanged.
 
     Examples
     --------
@@ -268,6 +272,7 @@ class SPOA(Scheme):
         frame: str = "vertex",
         min_eigengap: float = 1e-3,
         interval_weights: str = "count",
+        margin: float = 1.0,
     ) -> None:
         if not 0 < t_deg < 90:
             raise ConfigError(f"spoa: t_deg must be in (0, 90) degrees, got {t_deg!r}")
@@ -277,6 +282,8 @@ class SPOA(Scheme):
             raise ConfigError(f"spoa: eps_deg must be in (0, 90] degrees, got {eps_deg!r}")
         if not 0 < deposit < 1:
             raise ConfigError(f"spoa: deposit must be in (0, 1), got {deposit!r}")
+        if not deposit < margin <= 1:
+            raise ConfigError(f"spoa: margin must be in (deposit, 1] = ({deposit}, 1], got {margin!r}")
         if int(max_iterations) < 1:
             raise ConfigError(f"spoa: max_iterations must be >= 1, got {max_iterations!r}")
         if int(min_interval_vertices) < 3:
@@ -300,6 +307,7 @@ class SPOA(Scheme):
             "frame": frame,
             "min_eigengap": float(min_eigengap),
             "interval_weights": interval_weights,
+            "margin": float(margin),
         }
 
     # ---- key -> intervals ------------------------------------------------------------
@@ -472,7 +480,7 @@ class SPOA(Scheme):
     # ---- embedding (eq 20, G1/G2) -------------------------------------------------------
     def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         p = self._params
-        b, deposit = p["b"], p["deposit"]
+        b, deposit, margin = p["b"], p["deposit"], p["margin"]
         starts, w = self.intervals(key)
         op = self._operator(mesh)
         V = mesh.vertices.copy()
@@ -509,7 +517,7 @@ class SPOA(Scheme):
                 s_l, s_r = sums.sigmas()
                 jc, wc = j[check], wj[check]
                 thr = np.where(wc > 0, b * s_l[jc], b * s_r[jc])
-                tail = (d[check] * wc) > thr  # G1: d_r > b σ_l ; G2: d_r < −b σ_r
+                tail = (d[check] * wc) > margin * thr  # G1: d_r > b σ_l ; G2: d_r < −b σ_r
                 move = idx[check[tail]]
                 passes += 1
                 history.append(int(move.size))
