@@ -97,8 +97,8 @@ def _moments(vertices: np.ndarray, faces: np.ndarray, kind: str, name: str):
     V = vertices - shift
     if kind == "vertex":
         centre = np.ones(n) @ V / n  # eq 1 (about the shift, for accuracy)
-        d = V - centre
-        return centre + shift, d.T @ d / n
+        # V is centred to rounding already, so no second centred copy is needed
+        return centre + shift, V.T @ V / n - np.outer(centre, centre)
     if faces.shape[0] == 0:
         raise ConfigError(f"{name}: frame kind {kind!r} needs faces; use frame='vertex'")
     a, b, c = V[faces[:, 0]], V[faces[:, 1]], V[faces[:, 2]]

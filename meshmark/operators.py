@@ -95,6 +95,10 @@ class NeighbourhoodOperator(ABC):
     def describe(self) -> dict:
         return {"operator": self.name}
 
+    def with_radii(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """``H(points)`` when the caller already has ``radii = |points|`` (same result)."""
+        return self(points)
+
     def update(self, H: np.ndarray, points: np.ndarray, moved: np.ndarray, delta_r: np.ndarray) -> np.ndarray:
         """``H`` after the radii of ``moved`` changed by ``delta_r``, and the vertices it changed
         (possibly repeated).
@@ -164,7 +168,10 @@ class MeanOperator(NeighbourhoodOperator):
         return self._weights_t
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
-        r = _radii(points)
+        return self.with_radii(points, _radii(points))
+
+    def with_radii(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        r = radii
         n, u, v = self._n, self._u, self._v
         total = np.bincount(u, weights=r[v], minlength=n) + np.bincount(v, weights=r[u], minlength=n)
         return total * self._inv_degree  # eq 11

@@ -495,7 +495,7 @@ class SPOA(Scheme):
         # Inner passes: G1/G2 re-applied with H and σ recomputed, membership frozen.
         while passes < p["max_iterations"] and not converged:
             r, theta = frame.polar(V)
-            H = op(V - frame.centre)
+            H = op.with_radii(V - frame.centre, r)
             vertex_weights = self._vertex_weights(V, F)  # None: the paper's counts
             valid = op.valid if vertex_weights is None else op.valid & (vertex_weights > 0)
             member = self._membership(theta, r - H, valid, starts, w)
@@ -547,13 +547,19 @@ class SPOA(Scheme):
                 lo, hi = bounds[hit], bounds[hit + 1]
                 size = hi - lo
                 check = np.repeat(lo - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
-            if converged:  # nothing moved since this round's frame, r, θ and H
-                final = self._prepared_from(theta, r - H, op.valid, mesh.name, vertex_weights)  # eq 16
+            if converged:  # nothing moved since this round's frame, r, θ, H, membership and σ
+                full = r - H  # eq 16
+                used = valid & np.isfinite(full) & np.isfinite(theta)
+                final = (self._member_ratios(j, d, wj, s_l, s_r, starts.size, member_weights),
+                         int((~used).sum()))
             else:
                 frame = self._frame(V, F, mesh.name)
         marked = mesh.with_vertices(V, note=f"spoa watermark ({passes} passes)")
-        prepared = final if final is not None else self._prepare_with(marked, op)
-        per_interval = self.interval_ratios(prepared, key, 0)
+        if final is not None:
+            per_interval, n_unused = final
+        else:
+            prepared = self._prepare_with(marked, op)
+            per_interval, n_unused = self.interval_ratios(prepared, key, 0), prepared.n_unused
         n_usable = int(np.isfinite(per_interval).sum())
         if n_usable < 4:
             raise InsufficientVerticesError(
@@ -568,13 +574,25 @@ class SPOA(Scheme):
             "intervals_skipped": int(starts.size - n_usable),
             "interval_ratios": [None if not np.isfinite(x) else float(x) for x in per_interval],
             "moved_per_pass": history,
-            "unused_vertices": prepared.n_unused,
+            "unused_vertices": n_unused,
         }
         report = make_report(
             self, mesh, marked, iterations=passes, ratio=ratio, converged=converged,
             centre=anchor, details=details,
         )
         return marked, report
+
+    def _member_ratios(self, j, d, wj, s_l, s_r, n_intervals, weights=None) -> np.ndarray:
+        """Per-interval ratios (eq 26) from the embedding's members grouped by interval:
+        what :meth:`interval_ratios` reads on the marked mesh, without re-sorting it."""
+        b = self._params["b"]
+        tail = (d * wj) > np.where(wj > 0, b * s_l[j], b * s_r[j])  # eq 26
+        mass = np.ones(j.size) if weights is None else weights
+        total = np.bincount(j, weights=mass, minlength=n_intervals)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = np.bincount(j, weights=tail * mass, minlength=n_intervals) / total
+        out[np.bincount(j, minlength=n_intervals) == 0] = np.nan  # skipped intervals
+        return out
 
     def _interval_lookup(self, starts: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``searchsorted(starts, θ, "right") − 1`` through a table of cells of width t.
