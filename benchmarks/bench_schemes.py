@@ -28,10 +28,11 @@ def subdivided(mesh: Mesh, iterations: int) -> Mesh:
 
 
 def median_time(fn, repeat: int) -> float:
+    """Median wall time of ``fn(i)`` for i = 0..repeat-1 (a different key each time)."""
     times = []
-    for _ in range(repeat):
+    for i in range(repeat):
         t0 = time.perf_counter()
-        fn()
+        fn(i)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
@@ -51,23 +52,36 @@ def main() -> None:
             def fresh(name=name, params=params):
                 return get_scheme(name, **params)
 
-            marked, report = fresh().embed(mesh, "bench")
-            embed = median_time(lambda m=mesh: fresh().embed(m, "bench"), repeat)
-            raw = median_time(lambda m=marked: (s := fresh()).ratios(s.prepare(m), ["bench"]), repeat)
+            # embedding passes depend on the key: time a different key each repetition
+            reports = []
+            embed = median_time(
+                lambda i, m=mesh, out=reports: out.append(fresh().embed(m, f"bench-key-{i:04d}")[1]), repeat
+            )
+            sweep = fresh()  # one scheme for many embeds, as in a sweep: operator and intervals cached
+            for i in range(repeat):
+                sweep.embed(mesh, f"bench-key-{i:04d}")
+            warm = median_time(lambda i, m=mesh, s=sweep: s.embed(m, f"bench-key-{i:04d}"), repeat)
+            marked, _ = fresh().embed(mesh, "bench-key-0000")
+            raw = median_time(
+                lambda i, m=marked: (s := fresh()).ratios(s.prepare(m), ["bench-key-0000"]), repeat
+            )
             n_ref = 256 if name == "spoa" else 64
             calibrated = median_time(
-                lambda m=marked, n=n_ref: fresh().detect(m, "bench", n_reference=n), repeat
+                lambda i, m=marked, n=n_ref: fresh().detect(m, "bench-key-0000", n_reference=n), repeat
             )
-            rows.append((mesh.name, mesh.n_vertices, name, embed, raw, calibrated, n_ref,
-                         report.iterations, report.snr_db))
-    print(f"{'mesh':<28}{'vertices':>9} {'scheme':<6}{'embed s':>9}{'detect s':>10}"
+            passes = statistics.median(r.iterations for r in reports)
+            snr = statistics.median(r.snr_db for r in reports)
+            rows.append((mesh.name, mesh.n_vertices, name, embed, warm, raw, calibrated, n_ref, passes, snr))
+    print(f"{'mesh':<28}{'vertices':>9} {'scheme':<6}{'embed s':>9}{'warm s':>8}{'detect s':>10}"
           f"{'calibrated s':>14}{'refs':>6}{'passes':>7}{'SNR dB':>8}")
-    for mesh_name, n, name, embed, raw, calibrated, n_ref, passes, snr in rows:
-        print(f"{mesh_name[-28:]:<28}{n:>9} {name:<6}{embed:>9.3f}{raw:>10.3f}{calibrated:>14.3f}"
-              f"{n_ref:>6}{passes:>7}{snr:>8.2f}")
+    for mesh_name, n, name, embed, warm, raw, calibrated, n_ref, passes, snr in rows:
+        print(f"{mesh_name[-28:]:<28}{n:>9} {name:<6}{embed:>9.3f}{warm:>8.3f}{raw:>10.3f}{calibrated:>14.3f}"
+              f"{n_ref:>6}{passes:>7.0f}{snr:>8.2f}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB (medians of {args.repeat} runs; "
-          "'detect' = prepare + one key's D_w, 'calibrated' = z-score against reference keys)")
+          "'detect' = prepare + one key's D_w, 'calibrated' = z-score against reference keys; "
+          "embed: a different key per run, passes = their median; warm = the same embeds by one scheme "
+          "object, operator and key intervals cached, as in a sweep)")
 
 
 if __name__ == "__main__":

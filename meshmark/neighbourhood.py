@@ -18,24 +18,25 @@ def unique_edges(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.nda
     >>> list(zip(u.tolist(), v.tolist()))
     [(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)]
     """
-    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     n = int(n_vertices)
+    kind = np.int32 if n * n < 2**31 else np.int64  # 32-bit keys sort ~1.5x faster
+    F = np.asarray(faces, dtype=kind).reshape(-1, 3)
     if F.size == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty
     a, b, c = F[:, 0], F[:, 1], F[:, 2]
     first = np.concatenate((a, b, c))
     second = np.concatenate((b, c, a))
-    keys = np.minimum(first, second) * n + np.maximum(first, second)
+    keys = np.minimum(first, second) * kind(n) + np.maximum(first, second)
     keys.sort()  # np.unique is several times slower than sort + mask on numpy 2.x
     keep = np.empty(keys.size, dtype=bool)
     keep[0] = True
     np.not_equal(keys[1:], keys[:-1], out=keep[1:])
     keys = keys[keep]
-    u = keys // n
-    v = keys - u * n
+    u = keys // kind(n)
+    v = keys - u * kind(n)
     proper = u != v
-    return u[proper], v[proper]
+    return u[proper].astype(np.int64), v[proper].astype(np.int64)
 
 
 def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:

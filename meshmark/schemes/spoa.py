@@ -130,7 +130,9 @@ class SpoaPrepared:
 
     theta_sorted: tuple[np.ndarray, np.ndarray]
     d_sorted: tuple[np.ndarray, np.ndarray]
-    prefix: tuple[np.ndarray, np.ndarray]
+    #: cumulative sums (:func:`_prefix_sums`) in orientation 0's order; orientation 1 reads
+    #: them over the mirrored range
+    prefix: np.ndarray
     n_valid: int
     n_unused: int
     name: str
@@ -160,6 +162,11 @@ def _prefix_sums(d: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray
     out = np.zeros((rows.shape[0], d.size + 1))
     np.cumsum(rows, axis=1, out=out[:, 1:])
     return out
+
+
+def _in_prefix_order(lo: np.ndarray, hi: np.ndarray, n: int, orientation: int):
+    """Ranges of orientation ``orientation`` as ranges of orientation 0 (its reversal)."""
+    return (lo, hi) if orientation == 0 else (n - hi, n - lo)
 
 
 def _side_sigmas(n_neg, ss_neg, n_pos, ss_pos, w_neg=None, w_pos=None):
@@ -380,8 +387,7 @@ class SPOA(Scheme):
         return SpoaPrepared(
             theta_sorted=(th, flipped_t),
             d_sorted=(dv, flipped_d),
-            prefix=(_prefix_sums(dv, None if w_sorted is None else w_sorted[0]),
-                    _prefix_sums(flipped_d, None if w_sorted is None else w_sorted[1])),
+            prefix=_prefix_sums(dv, None if w_sorted is None else w_sorted[0]),
             n_valid=int(valid.sum()),
             n_unused=int((~valid).sum()),
             name=name,
@@ -392,9 +398,15 @@ class SPOA(Scheme):
         return {"n_valid": prepared.n_valid, "n_unused": prepared.n_unused}
 
     # ---- detection (eq 26-27), vectorised over keys ------------------------------------
-    def _interval_stats(self, theta: np.ndarray, prefix: np.ndarray, starts: np.ndarray):
+    def _interval_stats(self, theta: np.ndarray, prefix: np.ndarray, starts: np.ndarray, orientation: int):
         lo = np.searchsorted(theta, starts, side="left")
         hi = np.searchsorted(theta, starts + self.t, side="left")
+        lo_p, hi_p = _in_prefix_order(lo, hi, theta.size, orientation)
+        n_neg, n_pos, ss_neg, ss_pos, s_l, s_r = self._side_stats(prefix, lo_p, hi_p)
+        return lo, hi, n_neg, n_pos, s_l, s_r
+
+    @staticmethod
+    def _side_stats(prefix: np.ndarray, lo: np.ndarray, hi: np.ndarray):
         n_neg = prefix[0, hi] - prefix[0, lo]
         n_pos = prefix[2, hi] - prefix[2, lo]
         ss_neg, ss_pos = prefix[1, hi] - prefix[1, lo], prefix[3, hi] - prefix[3, lo]
@@ -403,12 +415,15 @@ class SPOA(Scheme):
         else:  # weighted (interval_weights="area")
             sigma_l, sigma_r = _side_sigmas(n_neg, ss_neg, n_pos, ss_pos,
                                             prefix[4, hi] - prefix[4, lo], prefix[5, hi] - prefix[5, lo])
-        return lo, hi, n_neg, n_pos, sigma_l, sigma_r
+        return n_neg, n_pos, ss_neg, ss_pos, sigma_l, sigma_r
 
     @staticmethod
-    def _interval_mass(prefix: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    def _interval_mass(prefix: np.ndarray, lo: np.ndarray, hi: np.ndarray, orientation: int) -> np.ndarray:
         """Members per interval, or their total weight when weighted."""
-        return (hi - lo).astype(float) if prefix.shape[0] == 4 else prefix[6, hi] - prefix[6, lo]
+        if prefix.shape[0] == 4:
+            return (hi - lo).astype(float)
+        lo, hi = _in_prefix_order(lo, hi, prefix.shape[1] - 1, orientation)
+        return prefix[6, hi] - prefix[6, lo]
 
     def _usable(self, count, n_neg, n_pos, w):
         side = np.where(w > 0, n_neg, n_pos)
@@ -419,9 +434,9 @@ class SPOA(Scheme):
         starts, w = self.intervals(key)
         theta, d, prefix = (
             prepared.theta_sorted[orientation], prepared.d_sorted[orientation],
-            prepared.prefix[orientation],
+            prepared.prefix,
         )
-        lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(theta, prefix, starts)
+        lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(theta, prefix, starts, orientation)
         out = np.full(starts.size, np.nan)
         b = self._params["b"]
         use = np.flatnonzero(self._usable(hi - lo, n_neg, n_pos, w))
@@ -434,7 +449,7 @@ class SPOA(Scheme):
         if prepared.weights_sorted is None:
             out[use] = np.bincount(rows, weights=tail, minlength=use.size) / size
         else:
-            mass = self._interval_mass(prefix, lo[use], hi[use])
+            mass = self._interval_mass(prefix, lo[use], hi[use], orientation)
             weights = prepared.weights_sorted[orientation][members]
             out[use] = np.bincount(rows, weights=tail * weights, minlength=use.size) / mass
         return out
@@ -449,8 +464,8 @@ class SPOA(Scheme):
         out = np.full((len(keys), 2), np.nan)
         b = self._params["b"]
         for o in (0, 1):
-            theta, prefix = prepared.theta_sorted[o], prepared.prefix[o]
-            lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(theta, prefix, starts)
+            theta, prefix = prepared.theta_sorted[o], prepared.prefix
+            lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(theta, prefix, starts, o)
             count = hi - lo
             use = self._usable(count, n_neg, n_pos, w)
             lo_u, hi_u, cnt_u = lo[use], hi[use], count[use]
@@ -468,7 +483,7 @@ class SPOA(Scheme):
             ranges = (lo_u, hi_u) if o == 0 else (n - hi_u, n - lo_u)
             weighted = prepared.weights_sorted is not None
             below = counter.count_below(*ranges, q, weighted=weighted)
-            mass = self._interval_mass(prefix, lo_u, hi_u) if weighted else cnt_u
+            mass = self._interval_mass(prefix, lo_u, hi_u, o) if weighted else cnt_u
             tail = np.where(plus, mass - below, below)
             ratio = tail / mass  # eq 26 (shares of weight when weighted)
             k_use = key_of[use]
