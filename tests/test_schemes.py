@@ -322,3 +322,49 @@ def test_margin_clears_a_band_below_the_detection_threshold(small_bunny):
     assert float(stricter.ratios(stricter.prepare(plain), [key])[0]) > 0.0  # without the margin: not
     with pytest.raises(ConfigError, match="margin"):
         get_scheme("spoa", margin=0.4)  # must exceed deposit (0.5)
+
+
+def test_spoa_robust_scale_embedding_shrinks_the_labelled_side(small_bunny):
+    key = "scale-embedding-key"
+    scheme = get_scheme("spoa-robust", embedding="scale", strength=0.6)
+    marked, report = scheme.embed(small_bunny, key)
+    assert np.array_equal(marked.faces, small_bunny.faces)
+    # in the original frame, every vertex of the labelled side keeps 40 % of its d_r, the rest 100 %
+    frame = scheme._frame(small_bunny.vertices, small_bunny.faces, "x")
+    op = scheme._operator(small_bunny)
+    r0, theta = frame.polar(small_bunny.vertices)
+    d0 = r0 - op(small_bunny.vertices - frame.centre)
+    r1, _ = frame.polar(marked.vertices)
+    d1 = r1 - op(marked.vertices - frame.centre)
+    starts, w = scheme.intervals(key)
+    member = scheme._membership(theta, d0, op.valid, starts, w)
+    inside = member >= 0
+    side = inside & (w[np.where(inside, member, 0)] * d0 > 0)
+    assert side.sum() > 100
+    assert np.allclose(d1[side], 0.4 * d0[side], rtol=1e-6, atol=1e-12 * r0.max())
+    moved = np.linalg.norm(marked.vertices - small_bunny.vertices, axis=1) > 0
+    assert np.array_equal(moved, side)  # only the labelled side moves
+    assert scheme.detect(marked, key, n_reference=32).detected
+    assert not scheme.detect(small_bunny, key, n_reference=32).detected
+    # the SNR target is met exactly (displacement is linear in the strength)
+    _, at_target = get_scheme("spoa-robust", embedding="scale", snr_db=52.0).embed(small_bunny, key)
+    assert at_target.snr_db == pytest.approx(52.0, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"embedding": "smear"}, "embedding must be one of"),
+        ({"embedding": "scale", "strength": 0}, "strength"),
+        ({"snr_db": 50.0}, "snr_db applies only"),
+    ],
+)
+def test_spoa_robust_embedding_options_are_checked(params, message):
+    with pytest.raises(ConfigError, match=message):
+        get_scheme("spoa-robust", **params)
+
+
+def test_scale_embedding_needs_a_linear_operator(small_bunny):
+    scheme = get_scheme("spoa-robust", embedding="scale", operator="median")
+    with pytest.raises(ConfigError, match="linear"):
+        scheme.embed(small_bunny, "scale-embedding-key")

@@ -22,13 +22,44 @@ Every :class:`~meshmark.schemes.spoa.SPOA` parameter is accepted.
 
 from __future__ import annotations
 
-from .base import register_scheme
+import math
+
+import numpy as np
+
+from ..errors import ConfigError, InsufficientVerticesError
+from ..keys import Key
+from ..mesh import Mesh
+from .base import EmbedReport, register_scheme
+from .common import make_report, radial_move
 from .spoa import SPOA
+
+#: ``cut``: the paper's G1/G2 (move the tail into (0, bσ)); ``scale``: shrink the whole side
+EMBEDDINGS = ("cut", "scale")
 
 
 @register_scheme("spoa-robust")
 class SpoaRobust(SPOA):
     """SPOA with an area-weighted canonical frame (beyond the paper); see the module notes.
+
+    Parameters
+    ----------
+    frame : {"area", "vertex", "volume"}
+        Default ``"area"``.
+    embedding : {"cut", "scale"}
+        ``"cut"`` (default) is the paper's rule.  ``"scale"`` (beyond the paper) shrinks
+        the whole labelled side of each interval's ``d_r`` distribution (``d_r > 0`` for
+        ``w = +1``, ``d_r < 0`` for ``w = −1``) by the factor ``1 − strength`` instead of
+        cutting its tail: the change is spread over every vertex of that side, in one
+        linear solve of ``(I − W)_SS Δr_S = −strength · d_r,S`` (so that the new ``d_r`` of
+        every vertex of the side is exactly ``(1 − strength)·d_r``, neighbours' moves
+        included).  Needs a linear operator (``mean``, ``knn``, ``ball-mean``).
+    strength : float in (0, 1]
+        ``"scale"`` only: the share of each ``d_r`` removed (1 flattens the side).
+    snr_db : float, optional
+        ``"scale"`` only: choose ``strength`` so that the watermark's SNR (eq 30) is this
+        (displacement is linear in ``strength``, so this is exact); capped at 1.
+    **params
+        Every :class:`~meshmark.schemes.spoa.SPOA` parameter.
 
     Examples
     --------
@@ -36,7 +67,89 @@ class SpoaRobust(SPOA):
     >>> scheme = SpoaRobust()
     >>> scheme.params["frame"]
     'area'
+    >>> scaled = SpoaRobust(embedding="scale", snr_db=50.0)
+    >>> marked, report = scaled.embed(data.load("bunny-small"), "k-0123456789")
+    >>> round(report.snr_db, 6)
+    50.0
     """
 
-    def __init__(self, frame: str = "area", **params) -> None:
+    def __init__(
+        self,
+        frame: str = "area",
+        embedding: str = "cut",
+        strength: float = 0.75,
+        snr_db: float | None = None,
+        **params,
+    ) -> None:
         super().__init__(frame=frame, **params)
+        if embedding not in EMBEDDINGS:
+            choices = ", ".join(EMBEDDINGS)
+            raise ConfigError(f"spoa-robust: embedding must be one of {choices}, got {embedding!r}")
+        if not 0 < strength <= 1:
+            raise ConfigError(f"spoa-robust: strength must be in (0, 1], got {strength!r}")
+        if snr_db is not None and not (isinstance(snr_db, (int, float)) and math.isfinite(snr_db)):
+            raise ConfigError(f"spoa-robust: snr_db must be a finite number of dB, got {snr_db!r}")
+        if embedding == "cut" and snr_db is not None:
+            raise ConfigError("spoa-robust: snr_db applies only to embedding='scale'")
+        self._params.update(
+            embedding=embedding,
+            strength=float(strength),
+            snr_db=None if snr_db is None else float(snr_db),
+        )
+
+    def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+        if self._params["embedding"] == "cut":
+            return super().embed(mesh, key)
+        return self._embed_scaled(mesh, key)
+
+    def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import spsolve
+
+        p = self._params
+        op = self._operator(mesh)
+        if op.radial_weights_t is None:
+            raise ConfigError(
+                f"spoa-robust: embedding='scale' needs an operator linear in r (mean, knn, ball-mean), "
+                f"not {p['operator']!r}"
+            )
+        starts, w = self.intervals(key)
+        V = mesh.vertices.copy()
+        frame = self._frame(V, mesh.faces, mesh.name)
+        r, theta = frame.polar(V)
+        d = r - op.with_radii(V - frame.centre, r)  # eq 16
+        weights = self._vertex_weights(V, mesh.faces)
+        valid = op.valid if weights is None else op.valid & (weights > 0)
+        member = self._membership(theta, d, valid, starts, w)
+        inside = member >= 0
+        side = np.flatnonzero(inside & (w[np.where(inside, member, 0)] * d > 0))  # the labelled side
+        if side.size == 0:
+            raise InsufficientVerticesError(f"{mesh.name}: no vertex lies in a labelled SPOA interval")
+        W = op.radial_weights_t.T.tocsr()
+        system = (sp.identity(side.size, format="csr") - W[side][:, side]).tocsc()
+        full = spsolve(system, -d[side])  # Δr that flattens the side: new d_r = 0 there
+        strength = p["strength"]
+        if p["snr_db"] is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
+            signal = float(np.sum(mesh.vertices * mesh.vertices))
+            strength = min(1.0, math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (p["snr_db"] / 10))))
+        radial_move(V, side, r[side] + strength * full, frame.centre, frame)
+        marked = mesh.with_vertices(V, note=f"spoa-robust scaled watermark (strength {strength:.4g})")
+        per_interval = self.interval_ratios(self._prepare_with(marked, op), key, 0)
+        n_usable = int(np.isfinite(per_interval).sum())
+        if n_usable < 4:
+            raise InsufficientVerticesError(
+                f"{mesh.name}: only {n_usable} of {starts.size} SPOA intervals have "
+                f"{p['min_interval_vertices']} or more vertices; the mesh is too small for t_deg={p['t_deg']}"
+            )
+        details = {
+            "intervals": int(starts.size),
+            "intervals_scored": n_usable,
+            "interval_ratios": [None if not np.isfinite(x) else float(x) for x in per_interval],
+            "strength": strength,
+            "moved_vertices_planned": int(side.size),
+        }
+        report = make_report(
+            self, mesh, marked, iterations=1, ratio=float(np.nanmean(per_interval)), converged=True,
+            centre=frame.centre, details=details,
+        )
+        return marked, report
