@@ -182,7 +182,8 @@ def test_spoa_robust_is_a_separate_named_option():
     assert get_scheme("spoa").params["frame"] == "vertex"  # the paper's, unchanged
     robust = get_scheme("spoa-robust")
     assert robust.params["frame"] == "area" and robust.name == "spoa-robust"
-    assert get_scheme("spoa-robust", frame="vertex").params == {**get_scheme("spoa").params}
+    extra = {"embedding": "cut", "strength": 0.75, "snr_db": None}
+    assert get_scheme("spoa-robust", frame="vertex").params == {**get_scheme("spoa").params, **extra}
 
 
 def _sequential_labels(theta_sorted, order, support, angles, bits, n_marks):
@@ -368,3 +369,13 @@ def test_scale_embedding_needs_a_linear_operator(small_bunny):
     scheme = get_scheme("spoa-robust", embedding="scale", operator="median")
     with pytest.raises(ConfigError, match="linear"):
         scheme.embed(small_bunny, "scale-embedding-key")
+
+
+def test_scale_embedding_can_match_the_faithful_spoa_snr(small_bunny):
+    key = "scale-embedding-key"
+    _, faithful = get_scheme("spoa").embed(small_bunny, key)
+    _, matched = get_scheme("spoa-robust", embedding="scale", snr_db="spoa").embed(small_bunny, key)
+    assert matched.snr_db == pytest.approx(faithful.snr_db, abs=1e-9)
+    assert matched.details["snr_target_db"] == pytest.approx(faithful.snr_db)
+    with pytest.raises(ConfigError, match="snr_db"):
+        get_scheme("spoa-robust", embedding="scale", snr_db="paper")

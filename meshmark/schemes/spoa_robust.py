@@ -17,6 +17,11 @@ decimation (README, "Beyond the paper"):
   its weights move with the embedded vertices (the ratio a mesh detects with is 0.11 where
   the embedding reached 0), so it is an option, not the default.
 
+* ``embedding="scale"`` (option): shrink the whole labelled side of ``d_r`` instead of
+  cutting its tail.  At the paper-faithful SNR (``snr_db="spoa"``) it is better at 50–70 %
+  decimation on the Bunny and the Dino, level on the Horse and worse on the Foot (README,
+  "Beyond the paper"), so the default stays the paper's cut.
+
 Every :class:`~meshmark.schemes.spoa.SPOA` parameter is accepted.
 """
 
@@ -55,9 +60,12 @@ class SpoaRobust(SPOA):
         included).  Needs a linear operator (``mean``, ``knn``, ``ball-mean``).
     strength : float in (0, 1]
         ``"scale"`` only: the share of each ``d_r`` removed (1 flattens the side).
-    snr_db : float, optional
+    snr_db : float or "spoa", optional
         ``"scale"`` only: choose ``strength`` so that the watermark's SNR (eq 30) is this
-        (displacement is linear in ``strength``, so this is exact); capped at 1.
+        (displacement is linear in ``strength``, so this is exact; strength is capped at
+        1).  ``"spoa"``: the SNR that the paper's ``spoa`` (same ``t_deg``, ``b``, ``ε``,
+        operator; vertex frame, tail cut) reaches on this mesh with this key, so that the
+        distortion is matched by construction (one extra embedding).
     **params
         Every :class:`~meshmark.schemes.spoa.SPOA` parameter.
 
@@ -78,7 +86,7 @@ class SpoaRobust(SPOA):
         frame: str = "area",
         embedding: str = "cut",
         strength: float = 0.75,
-        snr_db: float | None = None,
+        snr_db: float | str | None = None,
         **params,
     ) -> None:
         super().__init__(frame=frame, **params)
@@ -87,20 +95,29 @@ class SpoaRobust(SPOA):
             raise ConfigError(f"spoa-robust: embedding must be one of {choices}, got {embedding!r}")
         if not 0 < strength <= 1:
             raise ConfigError(f"spoa-robust: strength must be in (0, 1], got {strength!r}")
-        if snr_db is not None and not (isinstance(snr_db, (int, float)) and math.isfinite(snr_db)):
-            raise ConfigError(f"spoa-robust: snr_db must be a finite number of dB, got {snr_db!r}")
+        numeric = isinstance(snr_db, (int, float)) and not isinstance(snr_db, bool)
+        if snr_db is not None and snr_db != "spoa" and not (numeric and math.isfinite(snr_db)):
+            raise ConfigError(f"spoa-robust: snr_db must be a finite number of dB or 'spoa', got {snr_db!r}")
         if embedding == "cut" and snr_db is not None:
             raise ConfigError("spoa-robust: snr_db applies only to embedding='scale'")
         self._params.update(
             embedding=embedding,
             strength=float(strength),
-            snr_db=None if snr_db is None else float(snr_db),
+            snr_db=snr_db if snr_db in (None, "spoa") else float(snr_db),
         )
 
     def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         if self._params["embedding"] == "cut":
             return super().embed(mesh, key)
         return self._embed_scaled(mesh, key)
+
+    def _faithful_snr(self, mesh: Mesh, key: Key) -> float:
+        """SNR (eq 30) of the paper's ``spoa`` with this scheme's shared parameters."""
+        p = self._params
+        shared = ("t_deg", "b", "eps_deg", "operator", "operator_params", "max_iterations", "deposit",
+                  "min_interval_vertices", "min_eigengap")
+        faithful = SPOA(**{name: p[name] for name in shared})
+        return float(faithful.embed(mesh, key)[1].snr_db)
 
     def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         import scipy.sparse as sp
@@ -129,9 +146,10 @@ class SpoaRobust(SPOA):
         system = (sp.identity(side.size, format="csr") - W[side][:, side]).tocsc()
         full = spsolve(system, -d[side])  # Δr that flattens the side: new d_r = 0 there
         strength = p["strength"]
-        if p["snr_db"] is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
+        target = self._faithful_snr(mesh, key) if p["snr_db"] == "spoa" else p["snr_db"]
+        if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
             signal = float(np.sum(mesh.vertices * mesh.vertices))
-            strength = min(1.0, math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (p["snr_db"] / 10))))
+            strength = min(1.0, math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10))))
         radial_move(V, side, r[side] + strength * full, frame.centre, frame)
         marked = mesh.with_vertices(V, note=f"spoa-robust scaled watermark (strength {strength:.4g})")
         per_interval = self.interval_ratios(self._prepare_with(marked, op), key, 0)
@@ -146,6 +164,7 @@ class SpoaRobust(SPOA):
             "intervals_scored": n_usable,
             "interval_ratios": [None if not np.isfinite(x) else float(x) for x in per_interval],
             "strength": strength,
+            "snr_target_db": None if target is None else float(target),
             "moved_vertices_planned": int(side.size),
         }
         report = make_report(
