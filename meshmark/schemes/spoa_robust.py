@@ -63,9 +63,10 @@ class SpoaRobust(SPOA):
     snr_db : float or "spoa", optional
         ``"scale"`` only: choose ``strength`` so that the watermark's SNR (eq 30) is this
         (displacement is linear in ``strength``, so this is exact; strength is capped at
-        1).  ``"spoa"``: the SNR that the paper's ``spoa`` (same ``t_deg``, ``b``, ``ε``,
-        operator; vertex frame, tail cut) reaches on this mesh with this key, so that the
-        distortion is matched by construction (one extra embedding).
+        1).  ``"spoa"``: the SNR that the paper's ``spoa`` with its defaults (t = 1.4°,
+        b = 0.6, ring-1 mean, vertex frame, tail cut) reaches on this mesh with this key, so
+        that the distortion is matched by construction (one extra embedding).  ``b`` then
+        only sets the detection threshold: scaling does not depend on it.
     **params
         Every :class:`~meshmark.schemes.spoa.SPOA` parameter.
 
@@ -112,12 +113,8 @@ class SpoaRobust(SPOA):
         return self._embed_scaled(mesh, key)
 
     def _faithful_snr(self, mesh: Mesh, key: Key) -> float:
-        """SNR (eq 30) of the paper's ``spoa`` with this scheme's shared parameters."""
-        p = self._params
-        shared = ("t_deg", "b", "eps_deg", "operator", "operator_params", "max_iterations", "deposit",
-                  "min_interval_vertices", "min_eigengap")
-        faithful = SPOA(**{name: p[name] for name in shared})
-        return float(faithful.embed(mesh, key)[1].snr_db)
+        """SNR (eq 30) of the paper's ``spoa`` (its defaults) on this mesh with this key."""
+        return float(SPOA().embed(mesh, key)[1].snr_db)
 
     def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         import scipy.sparse as sp
