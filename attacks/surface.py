@@ -84,7 +84,7 @@ def subdivide(mesh: Mesh, level: int, *, seed: int = 0, method: str = "midpoint"
         Unused (deterministic); recorded in the facts.
     method : {"midpoint", "loop", "butterfly"}
         ``"midpoint"`` is computed here and accepts any triangle mesh (pymeshlab's
-        midpoint filter refuses non-manifold ones, e.g. the shipped Foot); ``"loop"`` and
+        midpoint filter refuses non-manifold ones, e.g. the shipped Dino); ``"loop"`` and
         ``"butterfly"`` are pymeshlab's ``meshing_surface_subdivision_<method>`` (Loop
         with its default ``loopweight='Loop'``) and need a two-manifold mesh.
 
@@ -109,23 +109,15 @@ def subdivide(mesh: Mesh, level: int, *, seed: int = 0, method: str = "midpoint"
         out_v, out_f = mesh.vertices, mesh.faces
         for _ in range(int(level)):
             out_v, out_f = _midpoint_split(out_v, out_f)
-        out_v, out_f = drop_unreferenced(out_v, out_f)
-        face_factor = out_f.shape[0] / mesh.n_faces
-        return out_v, out_f, {
-            "reached": face_factor,
-            "reached_unit": "face count factor",
-            "method": method,
-            "vertex_factor": out_v.shape[0] / mesh.n_vertices,
-            "face_factor": face_factor,
-        }
-    out_v, out_f = run_filter(
-        "subdivide",
-        mesh.vertices,
-        mesh.faces,
-        f"meshing_surface_subdivision_{method}",
-        iterations=int(level),
-        threshold=("percentage", 0.0),
-    )
+    else:
+        out_v, out_f = run_filter(
+            "subdivide",
+            mesh.vertices,
+            mesh.faces,
+            f"meshing_surface_subdivision_{method}",
+            iterations=int(level),
+            threshold=("percentage", 0.0),
+        )
     out_v, out_f = drop_unreferenced(out_v, out_f)
     face_factor = out_f.shape[0] / mesh.n_faces
     return out_v, out_f, {

@@ -517,3 +517,18 @@ def test_apply_chain_validates_every_step_before_running(bunny_small, monkeypatc
     with pytest.raises(ConfigError, match="unknown parameter"):
         attacks.apply_chain(bunny_small, [("noise", 40.0), ("smooth", 2, {"lamb": 1})])
     assert calls == []
+
+
+def test_midpoint_subdivision_accepts_non_manifold_meshes():
+    from meshmark import data
+
+    dino = data.load("dino")  # non-manifold faces: pymeshlab's midpoint filter refuses it
+    out, facts = attacks.apply_attack(dino, "subdivide", 1)
+    assert facts["face_factor"] == 4.0
+    n = dino.n_vertices
+    assert np.array_equal(out.vertices[:n], dino.vertices)  # old vertices stay in place
+    new = out.vertices[n:]
+    # every new vertex is the midpoint of an edge of the input
+    edges = np.sort(dino.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    midpoints = 0.5 * (dino.vertices[edges[:, 0]] + dino.vertices[edges[:, 1]])
+    assert {tuple(p) for p in new} <= {tuple(p) for p in midpoints}
