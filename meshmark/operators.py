@@ -148,12 +148,14 @@ class MeanOperator(NeighbourhoodOperator):
     @property
     def support(self) -> sp.csr_matrix:
         if self._support is None:
-            n, u, v = self._n, self._u, self._v
-            keys = np.concatenate((u * n + v, v * n + u))
+            n = self._n
+            kind = np.int32 if n * n < 2**31 else np.int64  # 32-bit keys sort faster
+            u, v = self._u.astype(kind), self._v.astype(kind)
+            keys = np.concatenate((u * kind(n) + v, v * kind(n) + u))
             keys.sort()  # CSR order; cheaper than scipy's COO conversion
-            rows = keys // n
-            indptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int32)
-            cols = (keys - rows * n).astype(np.int32)
+            rows = keys // kind(n)
+            indptr = np.searchsorted(rows, np.arange(n + 1, dtype=kind)).astype(np.int32)
+            cols = (keys - rows * kind(n)).astype(np.int32)
             self._support = sp.csr_matrix((np.ones(keys.size, dtype=np.int8), cols, indptr), shape=(n, n))
         return self._support
 

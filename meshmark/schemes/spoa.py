@@ -201,8 +201,23 @@ class _SideSums:
 
     def replace(self, interval: np.ndarray, old: np.ndarray, new: np.ndarray,
                 weights: np.ndarray | None = None) -> None:
-        self._add(interval, old, -1.0, weights)
-        self._add(interval, new, 1.0, weights)
+        """Members ``interval`` changed their ``d_r`` from ``old`` to ``new``."""
+        neg_new, pos_new, neg_old, pos_old = new < 0, new > 0, old < 0, old > 0
+        if weights is None:
+            sq_new, sq_old = new * new, old * old
+        else:
+            sq_new, sq_old = weights * new * new, weights * old * old
+        rows = [
+            neg_new.astype(float) - neg_old,
+            np.where(neg_new, sq_new, 0.0) - np.where(neg_old, sq_old, 0.0),
+            pos_new.astype(float) - pos_old,
+            np.where(pos_new, sq_new, 0.0) - np.where(pos_old, sq_old, 0.0),
+        ]
+        if weights is not None:
+            rows += [np.where(neg_new, weights, 0.0) - np.where(neg_old, weights, 0.0),
+                     np.where(pos_new, weights, 0.0) - np.where(pos_old, weights, 0.0)]
+        for row, values in enumerate(rows):
+            self.values[row] += np.bincount(interval, weights=values, minlength=self.n)
 
     def sigmas(self) -> tuple[np.ndarray, np.ndarray]:
         v = self.values
@@ -631,11 +646,9 @@ class SPOA(Scheme):
         jj = np.where(inside, j, 0)
         inside &= theta < starts[jj] + self.t
         L = starts.size
-        jm, dm = jj[inside], d[inside]
-        count = np.bincount(jm, minlength=L)
-        n_neg = np.bincount(jm, weights=dm < 0, minlength=L)
-        n_pos = np.bincount(jm, weights=dm > 0, minlength=L)
-        usable = self._usable(count, n_neg, n_pos, w)
-        member = np.where(inside, jj, -1)
-        member[inside & ~usable[jj]] = -1
-        return member
+        # one bincount over (interval, sign of d) slots: counts of negative, zero, positive d
+        slot = np.where(inside, 3 * jj + 1 + np.sign(d).astype(np.int64), 3 * L)
+        per_slot = np.bincount(slot, minlength=3 * L + 1)[: 3 * L].reshape(L, 3)
+        n_neg, n_pos = per_slot[:, 0], per_slot[:, 2]
+        usable = self._usable(per_slot.sum(axis=1), n_neg, n_pos, w)
+        return np.where(inside & usable[jj], jj, -1)
