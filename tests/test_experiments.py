@@ -159,9 +159,14 @@ def test_invalid_yaml_and_missing_config_are_reported(tmp_path):
 
 
 def test_shipped_configs_are_valid():
-    for name in ("smoke", "table1", "table2", "catalogue"):
-        resolved = resolve_config(REPO / "configs" / f"{name}.yaml")
-        assert resolved.name == name
+    shipped = sorted((REPO / "configs").glob("*.yaml"))
+    assert {"smoke", "table1", "table2", "catalogue", "compare"} <= {p.stem for p in shipped}
+    for path in shipped:
+        resolved = resolve_config(path)
+        assert resolved.name == path.stem
+        for spec in resolved.schemes:  # every scheme setting can be built
+            params = dict(spec)
+            get_scheme(params.pop("name"), **params)
     table1 = resolve_config(REPO / "configs" / "table1.yaml")
     assert [s["n_marks"] for s in table1.schemes] == [300, 400, 500, 600]
     table2 = resolve_config(REPO / "configs" / "table2.yaml")
