@@ -215,15 +215,19 @@ def draw_eer_by_level(table: pd.DataFrame, out_dir: Path) -> list[str]:
     return paths
 
 
-def draw_all(trials: pd.DataFrame, figures_dir: str | Path) -> list[str]:
-    """All figures of a trial table into ``figures_dir``; returns the written paths."""
+def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame | None = None) -> list[str]:
+    """All figures of a trial table into ``figures_dir``; returns the written paths.
+
+    ``table`` is the run's :func:`~experiments.tables.summarise` output, computed here if
+    not given (only runs with several settings need it).
+    """
     from .tables import summarise
 
     figures_dir = Path(figures_dir)
     figures_dir.mkdir(parents=True, exist_ok=True)
     paths = draw_roc(trials, figures_dir) + draw_histograms(trials, figures_dir)
     if trials["setting"].nunique() > 1:
-        paths += draw_eer_by_level(summarise(trials), figures_dir)
+        paths += draw_eer_by_level(summarise(trials) if table is None else table, figures_dir)
     return paths
 
 

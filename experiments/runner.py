@@ -412,7 +412,7 @@ def run(
                                out / "compare.md")
         from .plots import draw_all
 
-        drawn = draw_all(trials, out / "figures") if figures else []
+        drawn = draw_all(trials, out / "figures", table) if figures else []
         timing["report_wall"] = time.perf_counter() - report_start
         timing["wall"] = time.perf_counter() - started
 

@@ -59,10 +59,13 @@ class RangeCounter:
         n_blocks = -(-n // self.block)
         padded = np.full(n_blocks * self.block, n, dtype=np.int64)  # padding is never < q
         padded[:n] = self.rank
-        by_block = np.argsort(padded.reshape(n_blocks, self.block), axis=1)
-        self.block_sorted = np.take_along_axis(padded.reshape(n_blocks, self.block), by_block, axis=1).ravel()
+        blocks = padded.reshape(n_blocks, self.block)
         self.weights = None
-        if weights is not None:  # cumulative weight of the first k sorted members of each block
+        if weights is None:
+            self.block_sorted = np.sort(blocks, axis=1).ravel()
+        else:  # also the cumulative weight of the first k sorted members of each block
+            by_block = np.argsort(blocks, axis=1)
+            self.block_sorted = np.take_along_axis(blocks, by_block, axis=1).ravel()
             w = np.zeros(n_blocks * self.block)
             w[:n] = weights
             w = np.take_along_axis(w.reshape(n_blocks, self.block), by_block, axis=1)
@@ -188,16 +191,16 @@ class _SideSums:
         self.n = n_intervals
         self.weighted = weights is not None
         self.values = np.zeros((6 if self.weighted else 4, n_intervals))
-        self._add(interval, d, 1.0, weights)
+        self._add(interval, d, weights)
 
-    def _add(self, interval: np.ndarray, d: np.ndarray, sign: float, weights: np.ndarray | None) -> None:
+    def _add(self, interval: np.ndarray, d: np.ndarray, weights: np.ndarray | None) -> None:
         neg, pos = d < 0, d > 0
         sq = d * d if weights is None else weights * d * d
         rows = [neg, np.where(neg, sq, 0.0), pos, np.where(pos, sq, 0.0)]
         if weights is not None:
             rows += [np.where(neg, weights, 0.0), np.where(pos, weights, 0.0)]
         for row, values in enumerate(rows):
-            self.values[row] += sign * np.bincount(interval, weights=values, minlength=self.n)
+            self.values[row] += np.bincount(interval, weights=values, minlength=self.n)
 
     def replace(self, interval: np.ndarray, old: np.ndarray, new: np.ndarray,
                 weights: np.ndarray | None = None) -> None:
@@ -493,11 +496,9 @@ class SPOA(Scheme):
                 np.searchsorted(counter.values, thr, side="right"),
                 np.searchsorted(counter.values, -thr, side="left"),
             )
-            n = counter.n
-            # orientation 1 is orientation 0 reversed: [lo, hi) there is [n − hi, n − lo) here
-            ranges = (lo_u, hi_u) if o == 0 else (n - hi_u, n - lo_u)
             weighted = prepared.weights_sorted is not None
-            below = counter.count_below(*ranges, q, weighted=weighted)
+            # one counter for both signs: orientation 1 is orientation 0 reversed
+            below = counter.count_below(*_in_prefix_order(lo_u, hi_u, counter.n, o), q, weighted=weighted)
             mass = self._interval_mass(prefix, lo_u, hi_u, o) if weighted else cnt_u
             tail = np.where(plus, mass - below, below)
             ratio = tail / mass  # eq 26 (shares of weight when weighted)
