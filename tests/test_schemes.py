@@ -379,3 +379,19 @@ def test_scale_embedding_can_match_the_faithful_spoa_snr(small_bunny):
     assert matched.details["snr_target_db"] == pytest.approx(faithful.snr_db)
     with pytest.raises(ConfigError, match="snr_db"):
         get_scheme("spoa-robust", embedding="scale", snr_db="paper")
+
+
+def test_detect_many_keeps_the_other_keys_when_one_finds_nothing(spoa_marked):
+    class PartlyBlind(type(get_scheme("spoa"))):
+        def ratios_by_orientation(self, prepared, keys):
+            out = super().ratios_by_orientation(prepared, keys)
+            out[[i for i, k in enumerate(keys) if k == "blind-key-000001"]] = np.nan
+            return out
+
+    marked, _ = spoa_marked
+    scheme = PartlyBlind()
+    many = scheme.detect_many(marked, [SPOA_KEY, "blind-key-000001"], n_reference=32)
+    assert many[0].detected and np.isfinite(many[0].score)
+    assert np.isnan(many[1].score) and not many[1].detected and np.isnan(many[1].p_value_empirical)
+    with pytest.raises(ConfigError, match="nothing to score"):
+        scheme.detect(marked, "blind-key-000001", n_reference=32)

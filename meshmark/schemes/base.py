@@ -188,7 +188,13 @@ class Scheme(ABC):
         p_fa : float
             False-alarm rate of the decision, in (0, 0.5).
         """
-        return self.detect_many(mesh, [key], n_reference=n_reference, p_fa=p_fa, prepared=prepared)[0]
+        result = self.detect_many(mesh, [key], n_reference=n_reference, p_fa=p_fa, prepared=prepared)[0]
+        if math.isnan(result.score):
+            raise ConfigError(
+                f"{getattr(mesh, 'name', '<mesh>')}: the key found nothing to score on this mesh "
+                "(too few usable vertices for the scheme's parameters)"
+            )
+        return result
 
     def detect_many(
         self,
@@ -203,7 +209,9 @@ class Scheme(ABC):
 
         The reference keys are scored once and shared: every result equals what
         :meth:`detect` returns for that key alone (the reference keys are never a
-        claimed key; a reference key that equals one is skipped for all).
+        claimed key; a reference key that equals one is skipped for all).  A key that
+        finds nothing to score on the mesh gets a NaN score and ``detected=False`` (where
+        :meth:`detect` raises), so that it does not spoil the others.
 
         Examples
         --------
@@ -228,17 +236,20 @@ class Scheme(ABC):
         oriented = self._orient(ratios)
         own_all, null = oriented[: len(claimed)], oriented[len(claimed):]
         null = null[np.isfinite(null)]
-        if not np.all(np.isfinite(own_all)) or null.size < 2:
+        if null.size < 2:
             raise ConfigError(
-                f"{getattr(mesh, 'name', '<mesh>')}: the key found nothing to score on this mesh "
-                "(too few usable vertices for the scheme's parameters)"
+                f"{getattr(mesh, 'name', '<mesh>')}: the reference keys found nothing to score on this "
+                "mesh (too few usable vertices for the scheme's parameters)"
             )
         mean, std = float(null.mean()), float(null.std(ddof=1))
         threshold = float(ndtri(1.0 - p_fa))
         details = self.info(prepared)
         results = []
         for i, own in enumerate(own_all):
-            z = (own - mean) / std if std > 0 else (math.inf if own > mean else 0.0)
+            if not np.isfinite(own):  # this key found nothing to score: no decision
+                z = math.nan
+            else:
+                z = (own - mean) / std if std > 0 else (math.inf if own > mean else 0.0)
             results.append(
                 DetectionResult(
                     scheme=self.name,
@@ -247,7 +258,8 @@ class Scheme(ABC):
                     threshold=threshold,
                     p_fa=float(p_fa),
                     p_value=float(ndtr(-z)),
-                    p_value_empirical=float((np.sum(null >= own) + 1) / (null.size + 1)),
+                    p_value_empirical=float((np.sum(null >= own) + 1) / (null.size + 1))
+                    if np.isfinite(own) else math.nan,
                     ratio=float(ratios[i]),
                     raw_score=float(own),
                     orientation="+z" if orient[i] == 0 else "-z",
