@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import apply_similarity, random_similarity
+from conftest import apply_similarity, moved_along_rays, random_similarity
 
 import attacks
 import meshmark
@@ -52,12 +52,7 @@ def test_embed_keeps_faces_and_moves_only_radially(bunny, marked):
     assert mesh.vertices.dtype == np.float64
     centre = np.array(report.centre)
     np.testing.assert_allclose(centre, bunny.vertices.mean(axis=0), rtol=0, atol=1e-12)
-    before, after = bunny.vertices - centre, mesh.vertices - centre
-    moved = np.linalg.norm(after - before, axis=1) > 0
-    assert 0 < moved.sum() < bunny.n_vertices
-    cross = np.linalg.norm(np.cross(before[moved], after[moved]), axis=1)
-    scale = np.linalg.norm(before[moved], axis=1) * np.linalg.norm(after[moved], axis=1)
-    assert np.max(cross / scale) < 1e-12
+    before, after, moved = moved_along_rays(bunny.vertices, mesh.vertices, centre)
     assert np.all(np.einsum("ij,ij->i", before[moved], after[moved]) > 0)  # same side of the centre
     assert 50 < report.snr_db < 90
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import apply_similarity, random_similarity
+from conftest import apply_similarity, moved_along_rays, random_similarity
 
 import meshmark
 from meshmark.errors import ConfigError, DegenerateFrameError, InsufficientVerticesError
@@ -39,14 +39,7 @@ def test_spoa_embed_keeps_faces_order_and_moves_radially(bunny, spoa_marked):
     assert marked.n_vertices == bunny.n_vertices
     assert np.array_equal(marked.faces, bunny.faces)
     assert marked.vertices.dtype == np.float64
-    centre = np.array(report.centre)
-    before, after = bunny.vertices - centre, marked.vertices - centre
-    moved = np.linalg.norm(after - before, axis=1) > 0
-    assert 0 < moved.sum() < bunny.n_vertices
-    # moved only along rays from the frame centre: cross product vanishes
-    cross = np.linalg.norm(np.cross(before[moved], after[moved]), axis=1)
-    scale = np.linalg.norm(before[moved], axis=1) * np.linalg.norm(after[moved], axis=1)
-    assert np.max(cross / scale) < 1e-12
+    moved_along_rays(bunny.vertices, marked.vertices, report.centre)
     assert report.converged and report.ratio < 0.01
     assert report.iterations >= 2  # one pass is not enough (METHOD.md)
     assert 45 < report.snr_db < 80
