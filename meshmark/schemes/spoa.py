@@ -591,19 +591,9 @@ class SPOA(Scheme):
         else:
             prepared = self._prepare_with(marked, op)
             per_interval, n_unused = self.interval_ratios(prepared, key, 0), prepared.n_unused
-        n_usable = int(np.isfinite(per_interval).sum())
-        if n_usable < 4:
-            raise InsufficientVerticesError(
-                f"{mesh.name}: only {n_usable} of {starts.size} SPOA intervals have "
-                f"{p['min_interval_vertices']} or more vertices; the mesh is too small for "
-                f"t_deg={p['t_deg']} (use a larger t_deg or a denser mesh)"
-            )
         ratio = float(np.nanmean(per_interval))
         details = {
-            "intervals": int(starts.size),
-            "intervals_scored": n_usable,
-            "intervals_skipped": int(starts.size - n_usable),
-            "interval_ratios": [None if not np.isfinite(x) else float(x) for x in per_interval],
+            **self._interval_details(mesh, per_interval),
             "moved_per_pass": history,
             "unused_vertices": n_unused,
         }
@@ -612,6 +602,24 @@ class SPOA(Scheme):
             centre=anchor, details=details,
         )
         return marked, report
+
+    def _interval_details(self, mesh: Mesh, per_interval: np.ndarray) -> dict:
+        """Embed-report facts about the key's intervals on the marked mesh; raises if fewer
+        than 4 intervals could be scored."""
+        p = self._params
+        n_usable = int(np.isfinite(per_interval).sum())
+        if n_usable < 4:
+            raise InsufficientVerticesError(
+                f"{mesh.name}: only {n_usable} of {per_interval.size} SPOA intervals have "
+                f"{p['min_interval_vertices']} or more vertices; the mesh is too small for "
+                f"t_deg={p['t_deg']} (use a larger t_deg or a denser mesh)"
+            )
+        return {
+            "intervals": int(per_interval.size),
+            "intervals_scored": n_usable,
+            "intervals_skipped": int(per_interval.size - n_usable),
+            "interval_ratios": [None if not np.isfinite(x) else float(x) for x in per_interval],
+        }
 
     def _member_ratios(self, j, d, wj, s_l, s_r, n_intervals, weights=None) -> np.ndarray:
         """Per-interval ratios (eq 26) from the embedding's members grouped by interval:

@@ -150,16 +150,8 @@ class SpoaRobust(SPOA):
         radial_move(V, side, r[side] + strength * full, frame.centre, frame)
         marked = mesh.with_vertices(V, note=f"spoa-robust scaled watermark (strength {strength:.4g})")
         per_interval = self.interval_ratios(self._prepare_with(marked, op), key, 0)
-        n_usable = int(np.isfinite(per_interval).sum())
-        if n_usable < 4:
-            raise InsufficientVerticesError(
-                f"{mesh.name}: only {n_usable} of {starts.size} SPOA intervals have "
-                f"{p['min_interval_vertices']} or more vertices; the mesh is too small for t_deg={p['t_deg']}"
-            )
         details = {
-            "intervals": int(starts.size),
-            "intervals_scored": n_usable,
-            "interval_ratios": [None if not np.isfinite(x) else float(x) for x in per_interval],
+            **self._interval_details(mesh, per_interval),
             "strength": strength,
             "snr_target_db": None if target is None else float(target),
             "moved_vertices_planned": int(side.size),
