@@ -104,34 +104,38 @@ def _moments(vertices: np.ndarray, faces: np.ndarray, kind: str, name: str):
     a, b, c = V[faces[:, 0]], V[faces[:, 1]], V[faces[:, 2]]
     s = a + b + c
     if kind == "area":
-        w = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        cross = np.cross(b - a, c - a)
+        w = 0.5 * np.sqrt(np.einsum("ij,ij->i", cross, cross))
         total = w.sum()
         if total <= 0:
             raise DegenerateFrameError(f"{name}: all faces have zero area")
-        centre = (w[:, None] * s).sum(axis=0) / (3.0 * total)
-        second = np.einsum("f,fi,fj->ij", w / 12.0, a, a)
-        second += np.einsum("f,fi,fj->ij", w / 12.0, b, b)
-        second += np.einsum("f,fi,fj->ij", w / 12.0, c, c)
-        second += np.einsum("f,fi,fj->ij", w / 12.0, s, s)
+        centre = w @ s / (3.0 * total)
+        divisor = 12.0
     elif kind == "volume":
         _require_closed(faces, name)
         w = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0  # signed tetra volumes
         total = w.sum()
         if abs(total) <= 0:
             raise DegenerateFrameError(f"{name}: the enclosed volume is zero")
-        centre = (w[:, None] * s).sum(axis=0) / (4.0 * total)
-        second = np.zeros((3, 3))
-        for p in (a, b, c, s):
-            second += np.einsum("f,fi,fj->ij", w / 20.0, p, p)
+        centre = w @ s / (4.0 * total)
+        divisor = 20.0
     else:
         raise ConfigError(f"unknown frame kind {kind!r}; choose one of {', '.join(FRAME_KINDS)}")
+    # Σ_f w_f/divisor · (a aᵀ + b bᵀ + c cᵀ + s sᵀ), as one BLAS product (3-operand einsum is slow)
+    corners = np.concatenate((a, b, c, s))
+    second = (corners * np.tile(w / divisor, 4)[:, None]).T @ corners
     cov = second / total - np.outer(centre, centre)
     return centre + shift, cov
 
 
 def _require_closed(faces: np.ndarray, name: str) -> None:
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
+    F = np.asarray(faces, dtype=np.int64)
+    n = int(F.max()) + 1 if F.size else 0
+    first, second = F.ravel(), F[:, [1, 2, 0]].ravel()
+    keys = np.minimum(first, second) * n + np.maximum(first, second)  # one key per edge side
+    keys.sort()  # sort + run lengths: np.unique(axis=0) is ~20x slower
+    starts = np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1], [True])))
+    counts = np.diff(starts)
     if np.any(counts != 2):
         raise ConfigError(
             f"{name}: frame='volume' needs a closed mesh, but {int(np.sum(counts != 2))} edges "

@@ -95,8 +95,13 @@ class NeighbourhoodOperator(ABC):
     def describe(self) -> dict:
         return {"operator": self.name}
 
-    def with_radii(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
-        """``H(points)`` when the caller already has ``radii = |points|`` (same result)."""
+    #: False when ``H`` depends on the radii alone, so that :meth:`with_radii` takes
+    #: ``points=None``
+    uses_points: bool = True
+
+    def with_radii(self, points: np.ndarray | None, radii: np.ndarray) -> np.ndarray:
+        """``H(points)`` when the caller already has ``radii = |points|`` (same result);
+        ``points`` may be None if :attr:`uses_points` is False."""
         return self(points)
 
     def update(self, H: np.ndarray, points: np.ndarray, moved: np.ndarray, delta_r: np.ndarray) -> np.ndarray:
@@ -133,6 +138,8 @@ class MeanOperator(NeighbourhoodOperator):
     sparse matrices (``support``, ``radial_weights_t``) are built only if asked for
     (POA and embedding need them, detection does not).
     """
+
+    uses_points = False
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         n = vertices.shape[0]
@@ -172,7 +179,7 @@ class MeanOperator(NeighbourhoodOperator):
     def __call__(self, points: np.ndarray) -> np.ndarray:
         return self.with_radii(points, _radii(points))
 
-    def with_radii(self, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    def with_radii(self, points: np.ndarray | None, radii: np.ndarray) -> np.ndarray:
         r = radii
         n, u, v = self._n, self._u, self._v
         total = np.bincount(u, weights=r[v], minlength=n) + np.bincount(v, weights=r[u], minlength=n)

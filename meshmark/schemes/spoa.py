@@ -190,17 +190,17 @@ class _SideSums:
                  weights: np.ndarray | None = None) -> None:
         self.n = n_intervals
         self.weighted = weights is not None
-        self.values = np.zeros((6 if self.weighted else 4, n_intervals))
-        self._add(interval, d, weights)
-
-    def _add(self, interval: np.ndarray, d: np.ndarray, weights: np.ndarray | None) -> None:
-        neg, pos = d < 0, d > 0
+        # one slot per (interval, sign of d): negative, zero, positive
+        slot = 3 * interval + 1 + np.sign(d).astype(np.int64)
         sq = d * d if weights is None else weights * d * d
-        rows = [neg, np.where(neg, sq, 0.0), pos, np.where(pos, sq, 0.0)]
+        size = 3 * n_intervals
+        count = np.bincount(slot, minlength=size).reshape(n_intervals, 3).T
+        squares = np.bincount(slot, weights=sq, minlength=size).reshape(n_intervals, 3).T
+        rows = [count[0], squares[0], count[2], squares[2]]
         if weights is not None:
-            rows += [np.where(neg, weights, 0.0), np.where(pos, weights, 0.0)]
-        for row, values in enumerate(rows):
-            self.values[row] += np.bincount(interval, weights=values, minlength=self.n)
+            mass = np.bincount(slot, weights=weights, minlength=size).reshape(n_intervals, 3).T
+            rows += [mass[0], mass[2]]
+        self.values = np.array(rows, dtype=np.float64)
 
     def replace(self, interval: np.ndarray, old: np.ndarray, new: np.ndarray,
                 weights: np.ndarray | None = None) -> None:
@@ -518,6 +518,7 @@ class SPOA(Scheme):
         F = mesh.faces
         frame = self._frame(V, F, mesh.name)
         anchor = frame.centre
+        linear = op.radial_weights_t is not None  # H = W r: the points themselves are not needed
         converged = False
         history: list[int] = []
         passes = 0
@@ -526,7 +527,7 @@ class SPOA(Scheme):
         # Inner passes: G1/G2 re-applied with H and σ recomputed, membership frozen.
         while passes < p["max_iterations"] and not converged:
             r, theta = frame.polar(V)
-            H = op.with_radii(V - frame.centre, r)
+            H = op.with_radii(V - frame.centre if op.uses_points else None, r)
             vertex_weights = self._vertex_weights(V, F)  # None: the paper's counts
             valid = op.valid if vertex_weights is None else op.valid & (vertex_weights > 0)
             member = self._membership(theta, r - H, valid, starts, w)
@@ -537,47 +538,44 @@ class SPOA(Scheme):
             idx = idx[np.argsort(label, kind="stable")]  # members grouped by interval
             position = np.full(V.shape[0], -1)
             position[idx] = np.arange(idx.size)
+            is_member = position >= 0
             j = member[idx]
             wj = w[j]
-            bounds = np.searchsorted(j, np.arange(starts.size + 1))  # slice of each interval
             d = r[idx] - H[idx]  # eq 16
+            value = d * wj  # > bσ exactly in the tail: G1 d_r > bσ_l, G2 d_r < −bσ_r
             member_weights = None if vertex_weights is None else vertex_weights[idx]
             sums = _SideSums(j, d, starts.size, member_weights)
-            check = np.arange(idx.size)  # members whose tail status may have changed
             for inner in range(p["max_iterations"] - passes):
                 s_l, s_r = sums.sigmas()
-                jc, wc = j[check], wj[check]
-                thr = np.where(wc > 0, b * s_l[jc], b * s_r[jc])
-                tail = (d[check] * wc) > margin * thr  # G1: d_r > b σ_l ; G2: d_r < −b σ_r
-                move = idx[check[tail]]
+                thr = b * np.where(w > 0, s_l, s_r)  # per interval
+                # every member, contiguous: cheaper than gathering the members that may have changed
+                tail = np.flatnonzero(value > (thr if margin == 1 else margin * thr)[j])
+                move = idx[tail]
                 passes += 1
                 history.append(int(move.size))
                 if move.size == 0:
                     converged = inner == 0  # clean on a fresh frame and membership
                     break
-                target = H[move] + wc[tail] * deposit * thr[tail]  # land inside (0, bσ)
+                target = H[move] + wj[tail] * deposit * thr[j[tail]]  # land inside (0, bσ)
                 radial_move(V, move, target, anchor, frame)
                 moved = V[move] - frame.centre
                 r_new = np.sqrt(np.einsum("ij,ij->i", moved, moved))
                 delta = r_new - r[move]
                 r[move] = r_new
-                H, touched = op.update(H, V - frame.centre if op.radial_weights_t is None else None,
-                                       move, delta)
-                flag = np.zeros(V.shape[0], dtype=bool)
-                flag[move] = True
-                flag[touched] = True
-                changed = np.flatnonzero(flag & (position >= 0))
+                H, touched = op.update(H, None if linear else V - frame.centre, move, delta)
+                if move.size + touched.size < V.shape[0] // 32:
+                    changed = np.unique(np.concatenate((move, touched)))
+                    changed = changed[is_member[changed]]
+                else:
+                    flag = np.zeros(V.shape[0], dtype=bool)
+                    flag[move] = True
+                    flag[touched] = True
+                    changed = np.flatnonzero(flag & is_member)
                 where = position[changed]
                 sums.replace(j[where], d[where], r[changed] - H[changed],
                              None if member_weights is None else member_weights[where])
                 d[where] = r[changed] - H[changed]
-                # only intervals with a changed member have a new σ or a new d_r: check those
-                hit_mask = np.zeros(starts.size, dtype=bool)
-                hit_mask[j[where]] = True
-                hit = np.flatnonzero(hit_mask)
-                lo, hi = bounds[hit], bounds[hit + 1]
-                size = hi - lo
-                check = np.repeat(lo - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
+                value[where] = d[where] * wj[where]
             if converged:  # nothing moved since this round's frame, r, θ, H, membership and σ
                 full = r - H  # eq 16
                 used = valid & np.isfinite(full) & np.isfinite(theta)
