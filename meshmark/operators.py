@@ -156,14 +156,13 @@ class MeanOperator(NeighbourhoodOperator):
     def support(self) -> sp.csr_matrix:
         if self._support is None:
             n = self._n
-            kind = np.int32 if n * n < 2**31 else np.int64  # 32-bit keys sort faster
-            u, v = self._u.astype(kind), self._v.astype(kind)
-            keys = np.concatenate((u * kind(n) + v, v * kind(n) + u))
-            keys.sort()  # CSR order; cheaper than scipy's COO conversion
-            rows = keys // kind(n)
-            indptr = np.searchsorted(rows, np.arange(n + 1, dtype=kind)).astype(np.int32)
-            cols = (keys - rows * kind(n)).astype(np.int32)
-            self._support = sp.csr_matrix((np.ones(keys.size, dtype=np.int8), cols, indptr), shape=(n, n))
+            # edges are sorted by (u, v): listing every (v, u) before every (u, v) gives each row
+            # its columns in ascending order (lower ones < row < upper ones), so the linear-time
+            # COO conversion yields a canonical CSR without sorting
+            rows = np.concatenate((self._v, self._u)).astype(np.int32)
+            cols = np.concatenate((self._u, self._v)).astype(np.int32)
+            ones = np.ones(rows.size, dtype=np.int8)
+            self._support = sp.coo_matrix((ones, (rows, cols)), shape=(n, n)).tocsr()
         return self._support
 
     @property
