@@ -5,9 +5,9 @@
 name: ablation-interval
 meshes: [bunny, foot, dino, horse]
 schemes:
-  - {name: spoa-robust}
-  - {name: spoa-robust, t_deg: 0.7}
-  - {name: spoa-robust, embedding: scale, snr_db: spoa, b: 0.3}
+  - {name: spoa-robust, embedding: cut}
+  - {name: spoa-robust, embedding: cut, t_deg: 0.7}
+  - {name: spoa-robust, embedding: scale, snr_db: spoa, b: 0.3, t_deg: 1.4}
   - {name: spoa-robust, embedding: scale, snr_db: spoa, b: 0.3, t_deg: 0.7}
   - {name: spoa-robust, embedding: scale, snr_db: spoa, b: 0.3, t_deg: 0.35}
 keys: {correct: 100, wrong: 100, seed: 0}

@@ -7,7 +7,7 @@ name: ablation-scale
 meshes: [bunny, foot, dino, horse]
 schemes:
   - {name: spoa-robust, embedding: cut}
-  - {name: spoa-robust, embedding: scale, snr_db: spoa}
+  - {name: spoa-robust, embedding: scale, snr_db: spoa, t_deg: 1.4, b: 0.6}
 keys: {correct: 100, wrong: 100, seed: 0}
 attacks:
   - {name: simplify, levels: [0.0, 0.1, 0.3, 0.5, 0.7]}

@@ -175,8 +175,15 @@ def test_spoa_robust_is_a_separate_named_option():
     assert get_scheme("spoa").params["frame"] == "vertex"  # the paper's, unchanged
     robust = get_scheme("spoa-robust")
     assert robust.params["frame"] == "area" and robust.name == "spoa-robust"
+    # its default: the scale embedding at the faithful SNR, t 0.7, b 0.3 (measured best)
+    assert {k: robust.params[k] for k in ("embedding", "snr_db", "t_deg", "b")} == {
+        "embedding": "scale", "snr_db": "spoa", "t_deg": 0.7, "b": 0.3}
+    # with the cut and the vertex frame it is the paper's spoa, parameter for parameter
     extra = {"embedding": "cut", "strength": 0.75, "snr_db": None}
-    assert get_scheme("spoa-robust", frame="vertex").params == {**get_scheme("spoa").params, **extra}
+    cut = get_scheme("spoa-robust", frame="vertex", embedding="cut")
+    assert cut.params == {**get_scheme("spoa").params, **extra}
+    # a strength without an SNR target means that strength
+    assert get_scheme("spoa-robust", strength=0.5).params["snr_db"] is None
 
 
 def _sequential_labels(theta_sorted, order, support, angles, bits, n_marks):
@@ -306,13 +313,13 @@ def test_area_weighted_spoa_embeds_detects_and_matches_per_interval(small_bunny)
 
 def test_margin_clears_a_band_below_the_detection_threshold(small_bunny):
     key = "margin-test-key"
-    scheme = get_scheme("spoa-robust", margin=0.8, deposit=0.7)
+    scheme = get_scheme("spoa-robust", embedding="cut", margin=0.8, deposit=0.7)
     marked, report = scheme.embed(small_bunny, key)
     assert report.converged
     # read with a threshold of 0.8·b, the marked mesh still has empty tails
-    stricter = get_scheme("spoa-robust", b=0.6 * 0.8)
+    stricter = get_scheme("spoa-robust", embedding="cut", b=0.6 * 0.8)
     assert float(stricter.ratios(stricter.prepare(marked), [key])[0]) == 0.0
-    plain, _ = get_scheme("spoa-robust").embed(small_bunny, key)
+    plain, _ = get_scheme("spoa-robust", embedding="cut").embed(small_bunny, key)
     assert float(stricter.ratios(stricter.prepare(plain), [key])[0]) > 0.0  # without the margin: not
     with pytest.raises(ConfigError, match="margin"):
         get_scheme("spoa", margin=0.4)  # must exceed deposit (0.5)
@@ -350,7 +357,7 @@ def test_spoa_robust_scale_embedding_shrinks_the_labelled_side(small_bunny):
     [
         ({"embedding": "smear"}, "embedding must be one of"),
         ({"embedding": "scale", "strength": 0}, "strength"),
-        ({"snr_db": 50.0}, "snr_db applies only"),
+        ({"embedding": "cut", "snr_db": 50.0}, "snr_db applies only"),
     ],
 )
 def test_spoa_robust_embedding_options_are_checked(params, message):

@@ -17,10 +17,17 @@ decimation (README, "Beyond the paper"):
   its weights move with the embedded vertices (the ratio a mesh detects with is 0.11 where
   the embedding reached 0), so it is an option, not the default.
 
-* ``embedding="scale"`` (option): shrink the whole labelled side of ``d_r`` instead of
-  cutting its tail.  At the paper-faithful SNR (``snr_db="spoa"``) it is better at 50–70 %
-  decimation on the Bunny and the Dino, level on the Horse and worse on the Foot (README,
-  "Beyond the paper"), so the default stays the paper's cut.
+* ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
+  cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
+  intervals of ``t = 0.7°`` and the detection threshold ``b = 0.3``.  With t = 1.4° it was
+  mixed against the cut; halving t made it far better (``configs/ablation-interval.yaml``).
+  Under Table 2's protocol (``configs/robust-short-intervals.yaml``: 1,000 correct + 1,000
+  wrong keys, Gaussian EER at 0/10/20/30/40/50/70 % decimation, wrong keys on the decimated
+  original / on a mesh marked with another key) it is at or below the paper's Table 2 at
+  every level 0–50 % on the Bunny, the Dino and the Horse, and ≤ 1e-2 at 70 % on the Bunny
+  (6.9e-4 / 3.5e-3); on the Foot it is better than the cut from 40 % on but worse below, and
+  short of the paper from 0 % (wrong-marked 4.8e-8 against 1e-9).  ``embedding="cut"``
+  keeps the paper's rule (and then the paper's t = 1.4°, b = 0.6).
 
 Every :class:`~meshmark.schemes.spoa.SPOA` parameter is accepted.
 """
@@ -38,62 +45,86 @@ from .base import EmbedReport, register_scheme
 from .common import make_report, radial_move
 from .spoa import SPOA
 
-#: ``cut``: the paper's G1/G2 (move the tail into (0, bσ)); ``scale``: shrink the whole side
-EMBEDDINGS = ("cut", "scale")
+#: ``scale``: shrink the whole labelled side; ``cut``: the paper's G1/G2 (move the tail into (0, bσ))
+EMBEDDINGS = ("scale", "cut")
+
+
+#: what a parameter left out means depends on the embedding (see :class:`SpoaRobust`)
+_UNSET = object()
+
+#: defaults per embedding: ``scale`` at its measured best, ``cut`` at the paper's values
+DEFAULTS = {
+    "scale": {"t_deg": 0.7, "b": 0.3, "snr_db": "spoa"},
+    "cut": {"t_deg": 1.4, "b": 0.6, "snr_db": None},
+}
 
 
 @register_scheme("spoa-robust")
 class SpoaRobust(SPOA):
-    """SPOA with an area-weighted canonical frame (beyond the paper); see the module notes.
+    """SPOA with an area-weighted frame and a smooth embedding (beyond the paper); see the
+    module notes.
 
     Parameters
     ----------
     frame : {"area", "vertex", "volume"}
         Default ``"area"``.
-    embedding : {"cut", "scale"}
-        ``"cut"`` (default) is the paper's rule.  ``"scale"`` (beyond the paper) shrinks
-        the whole labelled side of each interval's ``d_r`` distribution (``d_r > 0`` for
-        ``w = +1``, ``d_r < 0`` for ``w = −1``) by the factor ``1 − strength`` instead of
-        cutting its tail: the change is spread over every vertex of that side, in one
-        linear solve of ``(I − W)_SS Δr_S = −strength · d_r,S`` (so that the new ``d_r`` of
-        every vertex of the side is exactly ``(1 − strength)·d_r``, neighbours' moves
-        included).  Needs a linear operator (``mean``, ``knn``, ``ball-mean``).
+    embedding : {"scale", "cut"}
+        ``"scale"`` (default, beyond the paper) shrinks the whole labelled side of each
+        interval's ``d_r`` distribution (``d_r > 0`` for ``w = +1``, ``d_r < 0`` for
+        ``w = −1``) by the factor ``1 − strength`` instead of cutting its tail: the change is
+        spread over every vertex of that side, in one linear solve of
+        ``(I − W)_SS Δr_S = −strength · d_r,S`` (so that the new ``d_r`` of every vertex of
+        the side is exactly ``(1 − strength)·d_r``, neighbours' moves included).  Needs a
+        linear operator (``mean``, ``knn``, ``ball-mean``).  ``"cut"`` is the paper's rule
+        (G1/G2).
+    t_deg, b : float
+        As in :class:`~meshmark.schemes.spoa.SPOA`.  Defaults: ``t_deg = 0.7``, ``b = 0.3``
+        with ``"scale"`` (measured best, README "Beyond the paper"; with scaling ``b`` is only
+        the detection threshold), the paper's 1.4 and 0.6 with ``"cut"``.
     strength : float in (0, 1]
-        ``"scale"`` only: the share of each ``d_r`` removed (1 flattens the side).
-    snr_db : float or "spoa", optional
+        ``"scale"`` only: the share of each ``d_r`` removed (1 flattens the side); used when
+        ``snr_db`` is None, and then the default for ``snr_db`` (if ``strength`` is given).
+    snr_db : float, "spoa" or None
         ``"scale"`` only: choose ``strength`` so that the watermark's SNR (eq 30) is this
         (displacement is linear in ``strength``, so this is exact; strength is capped at
-        1).  ``"spoa"``: the SNR that the paper's ``spoa`` with its defaults (t = 1.4°,
-        b = 0.6, ring-1 mean, vertex frame, tail cut) reaches on this mesh with this key, so
-        that the distortion is matched by construction (one extra embedding).  ``b`` then
-        only sets the detection threshold: scaling does not depend on it.
+        1).  ``"spoa"`` (the default unless ``strength`` is given): the SNR that the paper's
+        ``spoa`` with its defaults (t = 1.4°, b = 0.6, ring-1 mean, vertex frame, tail cut)
+        reaches on this mesh with this key, so that the distortion is matched by
+        construction (one extra embedding).  None: use ``strength``.
     **params
-        Every :class:`~meshmark.schemes.spoa.SPOA` parameter.
+        Every other :class:`~meshmark.schemes.spoa.SPOA` parameter.
 
     Examples
     --------
     >>> from meshmark import data
     >>> scheme = SpoaRobust()
-    >>> scheme.params["frame"]
-    'area'
-    >>> scaled = SpoaRobust(embedding="scale", snr_db=50.0)
-    >>> marked, report = scaled.embed(data.load("bunny-small"), "k-0123456789")
+    >>> scheme.params["embedding"], scheme.params["t_deg"], scheme.params["snr_db"]
+    ('scale', 0.7, 'spoa')
+    >>> marked, report = SpoaRobust(snr_db=50.0).embed(data.load("bunny-small"), "k-0123456789")
     >>> round(report.snr_db, 6)
     50.0
+    >>> SpoaRobust(embedding="cut").params["t_deg"]
+    1.4
     """
 
     def __init__(
         self,
         frame: str = "area",
-        embedding: str = "cut",
-        strength: float = 0.75,
-        snr_db: float | str | None = None,
+        embedding: str = "scale",
+        strength: float = _UNSET,
+        snr_db: float | str | None = _UNSET,
         **params,
     ) -> None:
-        super().__init__(frame=frame, **params)
         if embedding not in EMBEDDINGS:
             choices = ", ".join(EMBEDDINGS)
             raise ConfigError(f"spoa-robust: embedding must be one of {choices}, got {embedding!r}")
+        defaults = DEFAULTS[embedding]
+        for name in ("t_deg", "b"):
+            params.setdefault(name, defaults[name])
+        super().__init__(frame=frame, **params)
+        if snr_db is _UNSET:
+            snr_db = None if strength is not _UNSET else defaults["snr_db"]
+        strength = 0.75 if strength is _UNSET else strength
         if not 0 < strength <= 1:
             raise ConfigError(f"spoa-robust: strength must be in (0, 1], got {strength!r}")
         numeric = isinstance(snr_db, (int, float)) and not isinstance(snr_db, bool)
