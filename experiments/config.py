@@ -170,6 +170,9 @@ class ResolvedConfig(BaseModel):
     mesh_paths: list[str]
     mesh_shipped: list[bool]
     schemes: list[dict[str, Any]]
+    #: every parameter of each scheme as built, defaults included (a changed default changes
+    #: the rows, so it must change the task ids)
+    scheme_params: list[dict[str, Any]] = []
     attacks: list[ResolvedAttack]
 
     @property
@@ -343,7 +346,7 @@ def resolve_config(
             raise ConfigError("meshes: the same mesh is listed twice")
         if len(set(labels)) != len(labels):
             raise ConfigError(f"meshes: two meshes share a name ({labels}); rename a file")
-        schemes = []
+        schemes, scheme_params = [], []
         for index, spec in enumerate(config.scheme_specs):
             where = "scheme" if config.scheme is not None else f"schemes[{index}]"
             try:
@@ -353,6 +356,7 @@ def resolve_config(
             except MeshmarkError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
             schemes.append({"name": scheme.name, **spec.params})
+            scheme_params.append(dict(scheme.params))
         if len({json.dumps(s, sort_keys=True) for s in schemes}) != len(schemes):
             raise ConfigError("schemes: the same scheme setting is listed twice")
         attacks = []
@@ -380,6 +384,7 @@ def resolve_config(
         mesh_paths=paths,
         mesh_shipped=shipped,
         schemes=schemes,
+        scheme_params=scheme_params,
         attacks=attacks,
     )
 

@@ -190,9 +190,11 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
                        "harness": HARNESS_VERSION}
         for s, scheme in enumerate(resolved.schemes):
             setting = {"scheme": scheme, "setting": setting_label(scheme), "setting_index": s}
+            # the parameters as built, defaults included: a changed default is a new experiment
+            built = {**fingerprint, "scheme_params": resolved.scheme_params[s]}
             for block in _blocks(keys.correct, correct_block):
                 correct_tasks.append({"kind": "correct", **mesh, **setting, **common,
-                                      "attacks": attacks, "keys": block, "_fp": fingerprint})
+                                      "attacks": attacks, "keys": block, "_fp": built})
             for attack in attacks:
                 size = keys.wrong if attack["deterministic"] else stochastic_block
                 for level_index, level in enumerate(attack["levels"]):
@@ -201,7 +203,7 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
                             "kind": "original", **mesh, **setting, **common,
                             "attack": attack, "level": level,
                             "level_label": attack["level_labels"][level_index],
-                            "level_index": level_index, "keys": block, "_fp": fingerprint,
+                            "level_index": level_index, "keys": block, "_fp": built,
                         })
     tasks = correct_tasks + original_tasks
     for task in tasks:

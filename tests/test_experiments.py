@@ -309,6 +309,17 @@ def test_task_ids_change_with_anything_that_changes_the_rows(tmp_path):
     assert len({t["id"] for t in base}) == len(base)
 
 
+def test_task_ids_change_when_a_scheme_default_changes(tmp_path, monkeypatch):
+    from meshmark.schemes import spoa_robust
+
+    path = write_config(tmp_path, scheme={"name": "spoa-robust"})
+    before = plan_tasks(resolve_config(path))
+    # the config still says only {name: spoa-robust}; its default b is what changed
+    monkeypatch.setitem(spoa_robust.DEFAULTS, "scale", {**spoa_robust.DEFAULTS["scale"], "b": 0.31})
+    after = plan_tasks(resolve_config(path))
+    assert not {t["id"] for t in before} & {t["id"] for t in after}
+
+
 def test_rerun_after_losing_shards_gives_exactly_the_uninterrupted_rows(tmp_path):
     path = write_config(tmp_path)
     out = tmp_path / "out"
