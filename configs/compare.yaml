@@ -1,7 +1,7 @@
-# Issue 5 comparison: the paper's SPOA, spoa-robust (area frame) and the field's baseline
+# Issue 5 comparison: the paper's SPOA, spoa-robust (its default) and the field's baseline
 # (Cho, Prost, Jung 2007, methods I and II) over the attack catalogue at its standard
 # levels, on the shipped meshes.  Distortion is roughly matched at ~60 dB (eq 30) on the
-# Bunny: spoa 60.4, spoa-robust 59.5, cho-1 (alpha 0.05) 63.1, cho-2 (alpha 0.3) 62.9 dB.
+# Bunny: spoa 60.4, spoa-robust 60.7, cho-1 (alpha 0.05) 63.5, cho-2 (alpha 0.3) 62.8 dB.
 # remesh is left out here (15-20 s per call on the Bunny; see catalogue.yaml).
 # Cost: about 30 attack levels per correct key and scheme; `make compare KEYS=20` for a look.
 name: compare
