@@ -61,8 +61,26 @@ def _local(function: Callable, tasks: Sequence[Any], workers: int) -> Iterator[t
         yield from _local_pool(function, tasks, workers, context)
 
 
+def _exit_with_parent(parent: int, interval: float = 1.0) -> None:
+    """Worker initializer: exit as soon as the process that started the pool is gone.
+
+    A killed run (SIGTERM, SIGKILL, a closed terminal) would otherwise leave its workers
+    computing their tasks for minutes, competing with whatever runs next.
+    """
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(interval)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _local_pool(function: Callable, tasks: Sequence[Any], workers: int, context) -> Iterator[tuple[Any, Any]]:
-    pool = ProcessPoolExecutor(max_workers=min(workers, max(1, len(tasks))), mp_context=context)
+    pool = ProcessPoolExecutor(max_workers=min(workers, max(1, len(tasks))), mp_context=context,
+                               initializer=_exit_with_parent, initargs=(os.getpid(),))
     try:
         # keep at most 2 tasks per worker in flight so an interruption loses little work
         pending = {}

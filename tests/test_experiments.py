@@ -9,6 +9,7 @@ real SPOA on the small bunny.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -437,6 +438,45 @@ def test_local_workers_start_single_threaded(monkeypatch):
     seen = [result for _, result in run_tasks(_blas_thread_setting, [0, 1, 2], kind="local", workers=2)]
     assert seen == ["1", "1", "1"]
     assert "OPENBLAS_NUM_THREADS" not in os.environ  # and the parent's is restored
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+    return "State:\tZ" not in state  # a zombie has exited
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+def test_local_workers_exit_when_the_run_is_killed(tmp_path):
+    (tmp_path / "slow_tasks.py").write_text(textwrap.dedent(f"""
+        import os, time
+        def sleep_long(task):
+            open(os.path.join({str(tmp_path)!r}, f"worker-{{os.getpid()}}"), "w").close()
+            time.sleep(120)
+    """))
+    script = "from experiments.executors import run_tasks; import slow_tasks; " \
+             "list(run_tasks(slow_tasks.sleep_long, [0, 1], kind='local', workers=2))"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    run = subprocess.Popen([sys.executable, "-c", script], env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(tmp_path.glob("worker-*"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        workers = [int(p.name.split("-")[1]) for p in tmp_path.glob("worker-*")]
+        assert len(workers) == 2
+        run.send_signal(signal.SIGKILL)  # no cleanup at all in the parent
+        run.wait(10)
+        deadline = time.monotonic() + 15
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(pid) for pid in workers)
+    finally:
+        run.kill()
+        for pid in [int(p.name.split("-")[1]) for p in tmp_path.glob("worker-*")]:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
 
 
 def test_several_settings_give_a_comparison_table_and_figure(tmp_path):
