@@ -26,10 +26,10 @@ decimation (README, "Beyond the paper"):
   original / on a mesh marked with another key) it is at or below the paper's Table 2 at
   every level 0–50 % on the Bunny, the Dino and the Horse, and ≤ 1e-2 at 70 % on the Bunny
   (6.9e-4 / 3.5e-3); on the Foot it is better than the cut from 40 % on but worse below, and
-  short of the paper from 0 % (wrong-marked 4.8e-8 against 1e-9); with ``t_deg=0.35`` the Foot
-  meets it at every level 0–50 % but one (wrong-marked 0.015 at 50 %, ``configs/robust-foot.yaml``).
-  ``embedding="cut"``
-  keeps the paper's rule (and then the paper's t = 1.4°, b = 0.6).
+  short of the paper from 0 % (wrong-marked 4.8e-8 against 1e-9); with ``t_deg=0.35`` the
+  Foot meets it at every level 0–50 % but one (wrong-marked 0.015 at 50 %,
+  ``configs/robust-foot.yaml``).  ``embedding="cut"`` keeps the paper's rule (and then the
+  paper's t = 1.4°, b = 0.6).
 
 Every :class:`~meshmark.schemes.spoa.SPOA` parameter is accepted.
 """
