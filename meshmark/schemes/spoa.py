@@ -526,11 +526,7 @@ class SPOA(Scheme):
         # Outer rounds: the frame and the interval membership of the mesh being marked.
         # Inner passes: G1/G2 re-applied with H and σ recomputed, membership frozen.
         while passes < p["max_iterations"] and not converged:
-            r, theta = frame.polar(V)
-            H = op.with_radii(V - frame.centre if op.uses_points else None, r)
-            vertex_weights = self._vertex_weights(V, F)  # None: the paper's counts
-            valid = op.valid if vertex_weights is None else op.valid & (vertex_weights > 0)
-            member = self._membership(theta, r - H, valid, starts, w)
+            r, theta, H, vertex_weights, valid, member = self._members(V, F, frame, op, starts, w)
             idx = np.flatnonzero(member >= 0)
             label = member[idx]
             if starts.size < np.iinfo(np.int16).max:
@@ -600,6 +596,16 @@ class SPOA(Scheme):
             centre=anchor, details=details,
         )
         return marked, report
+
+    def _members(self, V: np.ndarray, F: np.ndarray, frame, op, starts: np.ndarray, w: np.ndarray):
+        """``r``, θ, ``H``, vertex weights (None: the paper's counts), the valid vertices and each
+        vertex's labelled interval (−1: none) of a mesh being marked, in ``frame``."""
+        r, theta = frame.polar(V)
+        H = op.with_radii(V - frame.centre if op.uses_points else None, r)
+        vertex_weights = self._vertex_weights(V, F)
+        valid = op.valid if vertex_weights is None else op.valid & (vertex_weights > 0)
+        member = self._membership(theta, r - H, valid, starts, w)  # eq 16 inside
+        return r, theta, H, vertex_weights, valid, member
 
     def _interval_details(self, mesh: Mesh, per_interval: np.ndarray) -> dict:
         """Embed-report facts about the key's intervals on the marked mesh; raises if fewer

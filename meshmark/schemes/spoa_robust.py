@@ -163,11 +163,8 @@ class SpoaRobust(SPOA):
         starts, w = self.intervals(key)
         V = mesh.vertices.copy()
         frame = self._frame(V, mesh.faces, mesh.name)
-        r, theta = frame.polar(V)
-        d = r - op.with_radii(V - frame.centre, r)  # eq 16
-        weights = self._vertex_weights(V, mesh.faces)
-        valid = op.valid if weights is None else op.valid & (weights > 0)
-        member = self._membership(theta, d, valid, starts, w)
+        r, _, H, _, _, member = self._members(V, mesh.faces, frame, op, starts, w)
+        d = r - H  # eq 16
         inside = member >= 0
         side = np.flatnonzero(inside & (w[np.where(inside, member, 0)] * d > 0))  # the labelled side
         if side.size == 0:
