@@ -84,9 +84,8 @@ def validate_arrays(vertices, faces, name: str = "<array>") -> tuple[np.ndarray,
         raise InvalidMeshError(f"{name}: vertices must be an (n, 3) array, got shape {V.shape}")
     if V.shape[0] == 0:
         raise InvalidMeshError(f"{name}: the mesh has no vertices")
-    finite = np.isfinite(V).all(axis=1)
-    if not finite.all():
-        bad = np.flatnonzero(~finite)
+    if not np.isfinite(V).all():  # the flat test is ~10x faster than per row on (n, 3)
+        bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
         raise InvalidMeshError(
             f"{name}: {bad.size} vertices have NaN or infinite coordinates "
             f"(first: vertex {bad[0]}); repair the file before watermarking"

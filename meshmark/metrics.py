@@ -46,14 +46,22 @@ def snr_db(original, modified, scale: float = 10.0) -> float:
     60.0
     """
     a, b = _pair(original, modified, "snr_db")
-    return _ratio_db(float(np.sum(a * a)), float(np.sum((b - a) ** 2)), scale)  # eq 30
+    return _ratio_db(float(np.sum(a * a)), _noise(b - a), scale)  # eq 30
+
+
+def _noise(step: np.ndarray) -> float:
+    return float(np.sum(step**2))
+
+
+def _centred_signal(a: np.ndarray) -> float:
+    c = a - np.ones(a.shape[0]) @ a / a.shape[0]  # BLAS: mean(axis=0) is ~20x slower on (n, 3)
+    return float(np.sum(c * c))
 
 
 def centred_snr_db(original, modified, scale: float = 10.0) -> float:
     """SNR of eq 30 with the signal taken about the original's vertex mean."""
     a, b = _pair(original, modified, "centred_snr_db")
-    c = a - np.ones(a.shape[0]) @ a / a.shape[0]  # BLAS: mean(axis=0) is ~20x slower on (n, 3)
-    return _ratio_db(float(np.sum(c * c)), float(np.sum((b - a) ** 2)), scale)
+    return _ratio_db(_centred_signal(a), _noise(b - a), scale)
 
 
 def bbox_diagonal(vertices) -> float:
@@ -74,13 +82,38 @@ def displacement(original, modified) -> dict[str, float]:
     dict with ``rms`` and ``max`` (relative) and ``moved`` (number of moved vertices).
     """
     a, b = _pair(original, modified, "displacement")
-    step = b - a
+    return _displacement(a, b - a)
+
+
+def _displacement(a: np.ndarray, step: np.ndarray) -> dict[str, float]:
     d = np.sqrt(np.einsum("ij,ij->i", step, step))
     diag = bbox_diagonal(a)
     return {
         "rms": float(np.sqrt(np.mean(d * d)) / diag),
         "max": float(d.max() / diag),
         "moved": int(np.count_nonzero(d)),
+    }
+
+
+def distortion(original, modified, scale: float = 10.0) -> dict[str, float]:
+    """:func:`snr_db`, :func:`centred_snr_db` and :func:`displacement` at once, with the same
+    values, computing the displacement only once (an embedding report needs all of them).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.ones((4, 3))
+    >>> out = distortion(V, V * 1.001)
+    >>> round(out["snr_db"], 2), out["moved"]
+    (60.0, 4)
+    """
+    a, b = _pair(original, modified, "distortion")
+    step = b - a
+    noise = _noise(step)
+    return {
+        "snr_db": _ratio_db(float(np.sum(a * a)), noise, scale),  # eq 30
+        "centred_snr_db": _ratio_db(_centred_signal(a), noise, scale),
+        **_displacement(a, step),
     }
 
 

@@ -10,7 +10,7 @@ import meshmark
 from meshmark.errors import ConfigError, InvalidMeshError
 from meshmark.frame import axis_angle_deg, canonical_frame
 from meshmark.keys import canonical_key, key_fingerprint, key_streams
-from meshmark.metrics import centred_snr_db, displacement, hausdorff, snr_db
+from meshmark.metrics import centred_snr_db, displacement, distortion, hausdorff, snr_db
 
 
 def test_snr_eq30_known_values():
@@ -40,6 +40,18 @@ def test_displacement_and_hausdorff(small_bunny):
     h = hausdorff(small_bunny, other)
     assert 0 < h <= 0.01 / diag * 1.0001
     assert hausdorff(small_bunny, small_bunny) < 1e-12
+
+
+def test_distortion_equals_the_single_metrics(small_bunny):
+    rng = np.random.default_rng(5)
+    other = small_bunny.with_vertices(small_bunny.vertices + rng.normal(0, 1e-3, small_bunny.vertices.shape))
+    together = distortion(small_bunny, other)
+    assert together["snr_db"] == snr_db(small_bunny, other)
+    assert together["centred_snr_db"] == centred_snr_db(small_bunny, other)
+    assert {k: together[k] for k in ("rms", "max", "moved")} == displacement(small_bunny, other)
+    assert distortion(small_bunny, small_bunny)["snr_db"] == float("inf")
+    with pytest.raises(InvalidMeshError, match="distortion needs two"):
+        distortion(small_bunny, small_bunny.vertices[:5])
 
 
 @pytest.mark.parametrize("kind", ["vertex", "area", "volume"])

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..frame import Frame, canonical_frame
 from ..mesh import Mesh
-from ..metrics import centred_snr_db, displacement, snr_db
+from ..metrics import distortion
 from ..operators import build_operator
 from .base import EmbedReport
 
@@ -43,12 +43,12 @@ def make_report(
     scheme, original: Mesh, marked: Mesh, *, iterations: int, ratio: float, converged: bool,
     centre: np.ndarray, details: dict,
 ) -> EmbedReport:
-    moved = displacement(original, marked)
+    moved = distortion(original, marked)
     return EmbedReport(
         scheme=scheme.name,
         params=dict(scheme.params),
-        snr_db=snr_db(original, marked),
-        centred_snr_db=centred_snr_db(original, marked),
+        snr_db=moved["snr_db"],
+        centred_snr_db=moved["centred_snr_db"],
         rms_displacement=moved["rms"],
         max_displacement=moved["max"],
         moved_vertices=moved["moved"],
