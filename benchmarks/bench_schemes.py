@@ -1,20 +1,30 @@
 """`make bench`: median embed and detect times of POA and SPOA, and peak memory.
 
 Meshes: the shipped Bunny (34,834 v) and the Bunny Loop-subdivided twice (~557k v),
-built here so that the benchmark needs nothing outside the package.
+built here so that the benchmark needs nothing outside the package.  SPOA's embedding is
+timed with its cut passes in numpy and compiled (numba; the same watermark bit for bit),
+and once in a new process as one CLI call makes it (``MESHMARK_COMPILED=auto``: numba
+and the cached kernel are loaded only for large meshes).
 Run: ``python benchmarks/bench_schemes.py [--repeat N] [--quick]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
+
+import numpy as np
 
 import meshmark
 from meshmark.mesh import Mesh
-from meshmark.schemes import get_scheme
+from meshmark.schemes import get_scheme, spoa
 
 
 def subdivided(mesh: Mesh, iterations: int) -> Mesh:
@@ -37,6 +47,32 @@ def median_time(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+FRESH = """
+import sys, time, numpy as np
+from meshmark.mesh import Mesh
+from meshmark.schemes import get_scheme, spoa
+z = np.load(sys.argv[1])
+mesh = Mesh(z["V"], z["F"], "bench")
+t0 = time.perf_counter()
+get_scheme("spoa").embed(mesh, sys.argv[2])
+print(time.perf_counter() - t0)
+"""
+
+
+def fresh_process_embed(mesh: Mesh, repeat: int) -> float:
+    """Median time of one SPOA embed in a new process (numba's import and kernel load included)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "mesh.npz"
+        np.savez(path, V=mesh.vertices, F=mesh.faces)
+        env = {k: v for k, v in os.environ.items() if k != "MESHMARK_COMPILED"}
+        times = [
+            float(subprocess.run([sys.executable, "-c", FRESH, str(path), f"bench-key-{i:04d}"], env=env,
+                                 check=True, capture_output=True, text=True).stdout)
+            for i in range(repeat)
+        ]
+    return statistics.median(times)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=5)
@@ -47,13 +83,20 @@ def main() -> None:
     rows = []
     for mesh in meshes:
         repeat = args.repeat if mesh.n_vertices < 100_000 else max(3, args.repeat // 2)
-        for name, params in (("spoa", {}), ("poa", {"n_marks": 300})):
+        for label, name, params, mode in (
+            ("spoa numpy", "spoa", {}, "never"),
+            ("spoa numba", "spoa", {}, "always"),
+            ("poa", "poa", {"n_marks": 300}, "never"),
+        ):
+            os.environ["MESHMARK_COMPILED"] = mode
+
             # a fresh scheme per call: nothing cached (operators, key intervals), as in one CLI call
             def fresh(name=name, params=params):
                 return get_scheme(name, **params)
 
             # embedding passes depend on the key: time a different key each repetition
             reports = []
+            fresh().embed(mesh, "bench-warm-up")  # numba's import and kernel load: see the new-process column
             embed = median_time(
                 lambda i, m=mesh, out=reports: out.append(fresh().embed(m, f"bench-key-{i:04d}")[1]), repeat
             )
@@ -69,19 +112,27 @@ def main() -> None:
             calibrated = median_time(
                 lambda i, m=marked, n=n_ref: fresh().detect(m, "bench-key-0000", n_reference=n), repeat
             )
+            auto = "always" if mesh.n_vertices >= spoa.COMPILED_MIN_VERTICES else "never"  # what auto picks
+            timed_fresh = name == "spoa" and mode == auto
+            new_process = fresh_process_embed(mesh, min(repeat, 3)) if timed_fresh else float("nan")
             passes = statistics.median(r.iterations for r in reports)
             snr = statistics.median(r.snr_db for r in reports)
-            rows.append((mesh.name, mesh.n_vertices, name, embed, warm, raw, calibrated, n_ref, passes, snr))
-    print(f"{'mesh':<28}{'vertices':>9} {'scheme':<6}{'embed s':>9}{'warm s':>8}{'detect s':>10}"
-          f"{'calibrated s':>14}{'refs':>6}{'passes':>7}{'SNR dB':>8}")
-    for mesh_name, n, name, embed, warm, raw, calibrated, n_ref, passes, snr in rows:
-        print(f"{mesh_name[-28:]:<28}{n:>9} {name:<6}{embed:>9.3f}{warm:>8.3f}{raw:>10.3f}{calibrated:>14.3f}"
-              f"{n_ref:>6}{passes:>7.0f}{snr:>8.2f}")
+            rows.append((mesh.name, mesh.n_vertices, label, embed, warm, new_process, raw, calibrated, n_ref,
+                         passes, snr))
+        os.environ.pop("MESHMARK_COMPILED")
+    print(f"{'mesh':<28}{'vertices':>9} {'scheme':<11}{'embed s':>9}{'warm s':>8}{'new process s':>15}"
+          f"{'detect s':>10}{'calibrated s':>14}{'refs':>6}{'passes':>7}{'SNR dB':>8}")
+    for mesh_name, n, label, embed, warm, new_process, raw, calibrated, n_ref, passes, snr in rows:
+        shown = "" if new_process != new_process else f"{new_process:.3f}"
+        print(f"{mesh_name[-28:]:<28}{n:>9} {label:<11}{embed:>9.3f}{warm:>8.3f}{shown:>15}{raw:>10.3f}"
+              f"{calibrated:>14.3f}{n_ref:>6}{passes:>7.0f}{snr:>8.2f}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB (medians of {args.repeat} runs; "
           "'detect' = prepare + one key's D_w, 'calibrated' = z-score against reference keys; "
           "embed: a different key per run, passes = their median; warm = the same embeds by one scheme "
-          "object, operator and key intervals cached, as in a sweep)")
+          "object, operator and key intervals cached, as in a sweep; new process = one SPOA embed in a "
+          "new process with the default MESHMARK_COMPILED=auto, numba loaded only for large meshes; "
+          "numpy / numba: SPOA's cut passes, the same watermark)")
 
 
 if __name__ == "__main__":

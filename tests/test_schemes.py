@@ -265,6 +265,16 @@ def test_spoa_embed_report_reads_the_marked_mesh_as_detection_does(bunny, spoa_m
     assert report.converged
 
 
+def test_unconverged_embed_report_reads_the_marked_mesh_as_detection_does(bunny):
+    # passes run out: the report reads the marked mesh in its own, recomputed frame
+    spoa = get_scheme("spoa", max_iterations=3)
+    marked, report = spoa.embed(bunny, SPOA_KEY)
+    assert not report.converged and report.iterations == 3
+    fresh = spoa.interval_ratios(spoa.prepare(marked), SPOA_KEY, 0)
+    assert report.details["interval_ratios"] == [None if np.isnan(x) else float(x) for x in fresh]
+    assert report.ratio > 0.001  # three passes leave part of the tail
+
+
 @pytest.mark.parametrize("t_deg", [0.5, 1.4, 7.0])
 def test_interval_lookup_equals_searchsorted(t_deg):
     spoa = get_scheme("spoa", t_deg=t_deg, eps_deg=t_deg / 2)

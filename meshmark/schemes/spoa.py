@@ -25,7 +25,10 @@ Readings of the paper (README, "How meshmark reads the paper"):
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -229,6 +232,120 @@ class _SideSums:
         if not self.weighted:
             return _side_sigmas(n_neg, ss_neg, n_pos, ss_pos)
         return _side_sigmas(n_neg, ss_neg, n_pos, ss_pos, v[4], v[5])
+
+
+@dataclass
+class _CutState:
+    """One round of SPOA's cut passes: the mesh being marked (``V`` is moved in place) and
+    its labelled members grouped by interval (``idx``; ``position`` maps a vertex to its
+    member slot, −1 for none), with their ``d_r`` (eq 16), ``value = d_r·w_j`` and side sums."""
+
+    V: np.ndarray
+    anchor: np.ndarray
+    frame: object
+    r: np.ndarray
+    H: np.ndarray
+    idx: np.ndarray
+    position: np.ndarray
+    j: np.ndarray
+    wj: np.ndarray
+    d: np.ndarray
+    value: np.ndarray
+    sums: _SideSums
+    weights: np.ndarray | None
+    w: np.ndarray
+    b: float
+    deposit: float
+    margin: float
+    linear: bool
+
+
+def _cut_passes(s: _CutState, op, max_passes: int):
+    """G1/G2 (eq 19–20) re-applied with ``H`` and σ recomputed until no member is in its tail
+    or ``max_passes`` ran.  Returns ``(passes, moved per pass, s_l, s_r)`` (σ of the last pass)."""
+    is_member = s.position >= 0
+    n = s.V.shape[0]
+    history: list[int] = []
+    for _ in range(max_passes):
+        s_l, s_r = s.sums.sigmas()
+        thr = s.b * np.where(s.w > 0, s_l, s_r)  # per interval
+        # every member, contiguous: cheaper than gathering the members that may have changed
+        tail = np.flatnonzero(s.value > (thr if s.margin == 1 else s.margin * thr)[s.j])
+        move = s.idx[tail]
+        history.append(int(move.size))
+        if move.size == 0:
+            break
+        target = s.H[move] + s.wj[tail] * s.deposit * thr[s.j[tail]]  # land inside (0, bσ)
+        radial_move(s.V, move, target, s.anchor, s.frame)
+        moved = s.V[move] - s.frame.centre
+        r_new = np.sqrt(np.einsum("ij,ij->i", moved, moved))
+        delta = r_new - s.r[move]
+        s.r[move] = r_new
+        s.H, touched = op.update(s.H, None if s.linear else s.V - s.frame.centre, move, delta)
+        if move.size + touched.size < n // 32:
+            changed = np.unique(np.concatenate((move, touched)))
+            changed = changed[is_member[changed]]
+        else:
+            flag = np.zeros(n, dtype=bool)
+            flag[move] = True
+            flag[touched] = True
+            changed = np.flatnonzero(flag & is_member)
+        where = s.position[changed]
+        new = s.r[changed] - s.H[changed]  # eq 16
+        s.sums.replace(s.j[where], s.d[where], new, None if s.weights is None else s.weights[where])
+        s.d[where] = new
+        s.value[where] = new * s.wj[where]
+    return len(history), history, s_l, s_r
+
+
+def _compiled_cut_passes(s: _CutState, op, max_passes: int):
+    """:func:`_cut_passes` compiled (:mod:`._cut_kernel`): the same watermark bit for bit."""
+    from ._cut_kernel import cut_passes
+
+    Wt = op.radial_weights_t
+    history = np.zeros(max(max_passes, 1), dtype=np.int64)
+    weighted = s.weights is not None
+    passes, s_l, s_r = cut_passes(
+        s.V, np.ascontiguousarray(s.anchor, dtype=np.float64),
+        np.ascontiguousarray(s.frame.centre, dtype=np.float64), s.r, s.H, s.idx, s.position, s.j,
+        s.wj, s.d, s.value, s.sums.values, s.weights if weighted else np.zeros(0), weighted,
+        s.w, float(s.b), float(s.deposit), float(s.margin), Wt.indptr, Wt.indices, Wt.data,
+        int(max_passes), history,
+    )
+    return int(passes), history[:passes].tolist(), s_l, s_r
+
+
+#: how SPOA's cut passes run: ``"auto"`` (the default) compiles them (numba) for meshes of
+#: ``COMPILED_MIN_VERTICES`` or more, or of ``COMPILED_LOADED_MIN_VERTICES`` or more once numba
+#: is loaded in the process; ``"always"`` / ``"never"`` as they say.  The environment variable
+#: ``MESHMARK_COMPILED`` chooses.  Both give the same watermark bit for bit: only the time
+#: differs (loading numba and the cached kernel costs ~1 s per process, which pays for itself
+#: in one embedding from ~500k vertices, and from ~20k vertices once it has been paid)
+COMPILED_MODES = ("auto", "always", "never")
+COMPILED_MIN_VERTICES = 500_000
+COMPILED_LOADED_MIN_VERTICES = 20_000
+
+
+def use_compiled(op, n_vertices: int) -> bool:
+    """Whether an embedding with operator ``op`` on ``n_vertices`` runs the compiled passes
+    (only operators linear in ``r`` have them)."""
+    mode = os.environ.get("MESHMARK_COMPILED", "auto").strip().lower() or "auto"
+    if mode not in COMPILED_MODES:
+        raise ConfigError(
+            f"MESHMARK_COMPILED={mode!r} is not a mode: use one of {', '.join(COMPILED_MODES)}"
+        )
+    if mode == "never" or op.radial_weights_t is None or not _numba_available():
+        return False
+    if mode == "always" or n_vertices >= COMPILED_MIN_VERTICES:
+        return True
+    return n_vertices >= COMPILED_LOADED_MIN_VERTICES and "numba" in sys.modules
+
+
+@functools.cache
+def _numba_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
 
 
 #: ``count``: the paper's tail shares N(I_r)/N(I); ``area``: shares of surface (beyond the paper)
@@ -522,7 +639,6 @@ class SPOA(Scheme):
         converged = False
         history: list[int] = []
         passes = 0
-        final = None
         # Outer rounds: the frame and the interval membership of the mesh being marked.
         # Inner passes: G1/G2 re-applied with H and σ recomputed, membership frozen.
         while passes < p["max_iterations"] and not converged:
@@ -534,57 +650,34 @@ class SPOA(Scheme):
             idx = idx[np.argsort(label, kind="stable")]  # members grouped by interval
             position = np.full(V.shape[0], -1)
             position[idx] = np.arange(idx.size)
-            is_member = position >= 0
             j = member[idx]
             wj = w[j]
             d = r[idx] - H[idx]  # eq 16
             value = d * wj  # > bσ exactly in the tail: G1 d_r > bσ_l, G2 d_r < −bσ_r
             member_weights = None if vertex_weights is None else vertex_weights[idx]
             sums = _SideSums(j, d, starts.size, member_weights)
-            for inner in range(p["max_iterations"] - passes):
-                s_l, s_r = sums.sigmas()
-                thr = b * np.where(w > 0, s_l, s_r)  # per interval
-                # every member, contiguous: cheaper than gathering the members that may have changed
-                tail = np.flatnonzero(value > (thr if margin == 1 else margin * thr)[j])
-                move = idx[tail]
-                passes += 1
-                history.append(int(move.size))
-                if move.size == 0:
-                    converged = inner == 0  # clean on a fresh frame and membership
-                    break
-                target = H[move] + wj[tail] * deposit * thr[j[tail]]  # land inside (0, bσ)
-                radial_move(V, move, target, anchor, frame)
-                moved = V[move] - frame.centre
-                r_new = np.sqrt(np.einsum("ij,ij->i", moved, moved))
-                delta = r_new - r[move]
-                r[move] = r_new
-                H, touched = op.update(H, None if linear else V - frame.centre, move, delta)
-                if move.size + touched.size < V.shape[0] // 32:
-                    changed = np.unique(np.concatenate((move, touched)))
-                    changed = changed[is_member[changed]]
-                else:
-                    flag = np.zeros(V.shape[0], dtype=bool)
-                    flag[move] = True
-                    flag[touched] = True
-                    changed = np.flatnonzero(flag & is_member)
-                where = position[changed]
-                sums.replace(j[where], d[where], r[changed] - H[changed],
-                             None if member_weights is None else member_weights[where])
-                d[where] = r[changed] - H[changed]
-                value[where] = d[where] * wj[where]
-            if converged:  # nothing moved since this round's frame, r, θ, H, membership and σ
-                full = r - H  # eq 16
-                used = valid & np.isfinite(full) & np.isfinite(theta)
-                final = (self._member_ratios(j, d, wj, s_l, s_r, starts.size, member_weights),
-                         int((~used).sum()))
-            else:
+            state = _CutState(V, anchor, frame, r, H, idx, position, j, wj, d, value, sums,
+                              member_weights, w, b, deposit, margin, linear)
+            run = _compiled_cut_passes if use_compiled(op, V.shape[0]) else _cut_passes
+            n_run, moved, s_l, s_r = run(state, op, p["max_iterations"] - passes)
+            passes += n_run
+            history.extend(moved)
+            converged = n_run == 1 and moved[0] == 0  # clean on a fresh frame and membership
+            H = state.H
+            if not converged:
                 frame = self._frame(V, F, mesh.name)
+        if not converged:  # the passes ran out: read the marked mesh in its own frame, as detection does
+            r, theta, H, vertex_weights, valid, member = self._members(V, F, frame, op, starts, w)
+            inside = np.flatnonzero(member >= 0)
+            j, d = member[inside], r[inside] - H[inside]  # eq 16
+            wj = w[j]
+            member_weights = None if vertex_weights is None else vertex_weights[inside]
+            s_l, s_r = _SideSums(j, d, starts.size, member_weights).sigmas()
+        # nothing moved since this frame, r, θ, H, membership and σ
+        used = valid & np.isfinite(r - H) & np.isfinite(theta)  # eq 16
+        per_interval = self._member_ratios(j, d, wj, s_l, s_r, starts.size, member_weights)
+        n_unused = int((~used).sum())
         marked = mesh.with_vertices(V, note=f"spoa watermark ({passes} passes)")
-        if final is not None:
-            per_interval, n_unused = final
-        else:
-            prepared = self._prepare_with(marked, op)
-            per_interval, n_unused = self.interval_ratios(prepared, key, 0), prepared.n_unused
         ratio = float(np.nanmean(per_interval))
         details = {
             **self._interval_details(mesh, per_interval),
