@@ -368,6 +368,7 @@ def test_spoa_robust_scale_embedding_shrinks_the_labelled_side(small_bunny):
         ({"embedding": "smear"}, "embedding must be one of"),
         ({"embedding": "scale", "strength": 0}, "strength"),
         ({"embedding": "cut", "snr_db": 50.0}, "snr_db applies only"),
+        ({"statistic": "kurtosis"}, "statistic must be one of"),
     ],
 )
 def test_spoa_robust_embedding_options_are_checked(params, message):
@@ -405,3 +406,39 @@ def test_detect_many_keeps_the_other_keys_when_one_finds_nothing(spoa_marked):
     assert np.isnan(many[1].score) and not many[1].detected and np.isnan(many[1].p_value_empirical)
     with pytest.raises(ConfigError, match="nothing to score"):
         scheme.detect(marked, "blind-key-000001", n_reference=32)
+
+
+def _spread_by_hand(scheme, mesh, key, flip=False):
+    """Mean over usable intervals of w·(log σ_l − log σ_r), one interval after the other (eq 17–18)."""
+    prepared = scheme.prepare(mesh)
+    theta, d = prepared.theta_sorted[int(flip)], prepared.d_sorted[int(flip)]
+    starts, w = scheme.intervals(key)
+    values = []
+    for start, label in zip(starts, w, strict=True):
+        inside = d[(theta >= start) & (theta < start + scheme.t)]
+        neg, pos = inside[inside < 0], inside[inside > 0]
+        if inside.size < scheme.params["min_interval_vertices"] or neg.size < 2 or pos.size < 2:
+            continue
+        sigma_l = np.sqrt(np.sum(neg**2) / (neg.size - 1))  # eq 17
+        sigma_r = np.sqrt(np.sum(pos**2) / (pos.size - 1))  # eq 18
+        values.append(label * (np.log(sigma_l) - np.log(sigma_r)))
+    return float(np.mean(values))
+
+
+def test_spread_statistic_equals_the_per_interval_reading_and_detects(small_bunny):
+    spread = get_scheme("spoa-robust", statistic="spread")
+    assert spread.higher_is_marked and not get_scheme("spoa-robust").higher_is_marked
+    key = "spread-statistic-key"
+    marked, _ = spread.embed(small_bunny, key)
+    both = spread.ratios_by_orientation(spread.prepare(marked), [key, "another-key-0001"])
+    for flip in (False, True):
+        assert both[0, int(flip)] == pytest.approx(_spread_by_hand(spread, marked, key, flip), rel=1e-9)
+        assert both[1, int(flip)] == pytest.approx(_spread_by_hand(spread, marked, "another-key-0001", flip),
+                                                   rel=1e-9)
+    # the scale embedding shrinks the labelled side: its deviation falls, the statistic rises
+    assert both[0, 0] > 0.3 > abs(both[1, 0])
+    found = spread.detect(marked, key, n_reference=32)
+    assert found.detected and found.orientation == "+z" and found.ratio == pytest.approx(both[0, 0])
+    assert not spread.detect(small_bunny, key, n_reference=32).detected
+    wrong = spread.detect_many(marked, [f"wrong-key-{i:04d}" for i in range(20)], n_reference=32)
+    assert not any(r.detected for r in wrong)

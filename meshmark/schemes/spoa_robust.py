@@ -50,6 +50,10 @@ from .spoa import SPOA
 #: ``scale``: shrink the whole labelled side; ``cut``: the paper's G1/G2 (move the tail into (0, bσ))
 EMBEDDINGS = ("scale", "cut")
 
+#: what detection scores: ``tail``, the paper's ``D_w`` (eq 26–27); ``spread``, the mean over
+#: intervals of ``w·log(σ_l / σ_r)`` (eq 17–18's side deviations; beyond the paper)
+STATISTICS = ("tail", "spread")
+
 
 #: what a parameter left out means depends on the embedding (see :class:`SpoaRobust`)
 _UNSET = object()
@@ -93,6 +97,15 @@ class SpoaRobust(SPOA):
         ``spoa`` with its defaults (t = 1.4°, b = 0.6, ring-1 mean, vertex frame, tail cut)
         reaches on this mesh with this key, so that the distortion is matched by
         construction (one extra embedding).  None: use ``strength``.
+    statistic : {"tail", "spread"}
+        What detection scores.  ``"tail"`` (default): the paper's ``D_w``, the mean tail
+        share beyond ``b·σ`` (eq 26–27; lower = more marked).  ``"spread"`` (beyond the
+        paper): the mean over usable intervals of ``w_m · (log σ_l − log σ_r)``, the log
+        ratio of the side deviations of eq 17–18 (higher = more marked; ``b`` takes no
+        part).  The scale embedding shrinks the labelled side's deviation by
+        ``1 − strength``, which this reads directly, from every vertex of the interval
+        rather than from a count beyond a threshold.  ``DetectionResult.ratio`` then holds
+        this statistic.
     **params
         Every other :class:`~meshmark.schemes.spoa.SPOA` parameter.
 
@@ -115,8 +128,12 @@ class SpoaRobust(SPOA):
         embedding: str = "scale",
         strength: float = _UNSET,
         snr_db: float | str | None = _UNSET,
+        statistic: str = "tail",
         **params,
     ) -> None:
+        if statistic not in STATISTICS:
+            choices = ", ".join(STATISTICS)
+            raise ConfigError(f"spoa-robust: statistic must be one of {choices}, got {statistic!r}")
         if embedding not in EMBEDDINGS:
             choices = ", ".join(EMBEDDINGS)
             raise ConfigError(f"spoa-robust: embedding must be one of {choices}, got {embedding!r}")
@@ -138,7 +155,28 @@ class SpoaRobust(SPOA):
             embedding=embedding,
             strength=float(strength),
             snr_db=snr_db if snr_db in (None, "spoa") else float(snr_db),
+            statistic=statistic,
         )
+        self.higher_is_marked = statistic == "spread"
+
+    def ratios_by_orientation(self, prepared, keys) -> np.ndarray:
+        if self._params["statistic"] == "tail":
+            return super().ratios_by_orientation(prepared, keys)
+        keys = list(keys)
+        per_key = [self.intervals(k) for k in keys]
+        starts = np.concatenate([s for s, _ in per_key])
+        w = np.concatenate([x for _, x in per_key])
+        key_of = np.repeat(np.arange(len(keys)), [s.size for s, _ in per_key])
+        out = np.full((len(keys), 2), np.nan)
+        for o in (0, 1):
+            lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(prepared.theta_sorted[o], prepared.prefix,
+                                                                   starts, o)
+            use = self._usable(hi - lo, n_neg, n_pos, w) & (n_neg >= 2) & (n_pos >= 2) & (s_l > 0) & (s_r > 0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                spread = w[use] * (np.log(s_l[use]) - np.log(s_r[use]))  # eq 17–18's σ, side against side
+                n_int = np.bincount(key_of[use], minlength=len(keys))
+                out[:, o] = np.bincount(key_of[use], weights=spread, minlength=len(keys)) / n_int
+        return out
 
     def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         if self._params["embedding"] == "cut":
