@@ -7,7 +7,7 @@ KEYS ?=
 WORKERS ?= 2
 KEYS_ARG := $(if $(KEYS),--keys $(KEYS),)
 
-.PHONY: install test test-slow lint bench reproduce-table1 reproduce-table2 smoke compare fuzz fuzz-atheris clean
+.PHONY: install test test-slow lint bench drift reproduce-table1 reproduce-table2 smoke compare fuzz fuzz-atheris clean
 
 install: $(STAMP)
 
@@ -30,6 +30,10 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_schemes.py
+
+drift: $(STAMP)
+	@mkdir -p results/drift
+	$(VENV)/bin/meshmark drift --csv results/drift/table.csv
 
 smoke: $(STAMP)
 	$(VENV)/bin/meshmark run configs/smoke.yaml --workers $(WORKERS)

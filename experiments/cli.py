@@ -1,4 +1,4 @@
-"""The ``meshmark`` command line: embed, detect, info, attack, run, plot.
+"""The ``meshmark`` command line: embed, detect, info, attack, drift, run, plot.
 
 Exit status: 0 when the command ran (whether or not a watermark was detected), 2 for
 bad input or usage (one line on stderr naming the file and the problem), 1 for an
@@ -213,6 +213,37 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _levels(text: str) -> list[float]:
+    try:
+        levels = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise UsageError(f"--levels {text!r}: give comma-separated numbers, e.g. 0.1,0.3,0.5") from None
+    if not levels or not all(0.0 <= x < 1.0 for x in levels):
+        raise UsageError(f"--levels {text!r}: decimation levels are shares of vertices removed, in [0, 1)")
+    return levels
+
+
+def cmd_drift(args: argparse.Namespace) -> int:
+    from experiments.drift import drift_markdown, frame_drift
+
+    levels = _levels(args.levels)
+    kinds = [k.strip() for k in args.frames.split(",") if k.strip()]
+    tables = []
+    for name in args.meshes:
+        mesh = _load_mesh(name, args)
+        tables.append(frame_drift(mesh, levels, kinds, seed=args.seed, label=name))
+    import pandas as pd
+
+    table = pd.concat(tables, ignore_index=True)
+    if args.csv:
+        from experiments.runner import write_atomic
+
+        write_atomic(table, Path(args.csv), csv=True)
+    payload = {"rows": table.to_dict(orient="records")}
+    _emit(args, payload, [drift_markdown(table)])
+    return 0
+
+
 def cmd_attack(args: argparse.Namespace) -> int:
     import attacks
     from meshmark.io import save
@@ -318,6 +349,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     limit_args(p)
     p.set_defaults(func=cmd_attack)
+
+    p = sub.add_parser("drift", help="how far each frame's principal axis and centre move under decimation",
+                       description="Angle between the principal axes of each mesh and of the mesh decimated, "
+                       "and the centre's shift (share of the bounding-box diagonal), per frame kind.")
+    p.add_argument("meshes", nargs="*", default=["bunny", "foot", "dino", "horse"],
+                   help="mesh files or shipped names (default: bunny foot dino horse)")
+    p.add_argument("--levels", default="0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9",
+                   help="shares of vertices removed, comma-separated (default 0.1 to 0.9)")
+    p.add_argument("--frames", default="vertex,area,volume", help="frame kinds (default vertex,area,volume)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--csv", help="also write the table as CSV to this path")
+    p.add_argument("--json", action="store_true")
+    limit_args(p)
+    p.set_defaults(func=cmd_drift)
 
     p = sub.add_parser("run", help="run a key-sweep experiment from a YAML config")
     p.add_argument("config")

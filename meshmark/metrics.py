@@ -102,7 +102,7 @@ def distortion(original, modified, scale: float = 10.0) -> dict[str, float]:
     Examples
     --------
     >>> import numpy as np
-    >>> V = np.ones((4, 3))
+    >>> V = np.arange(1.0, 13.0).reshape(4, 3)
     >>> out = distortion(V, V * 1.001)
     >>> round(out["snr_db"], 2), out["moved"]
     (60.0, 4)

@@ -124,3 +124,34 @@ def test_usage_error_exit_code():
     )
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
+
+
+def test_drift_measures_each_frame_and_writes_csv(capsys, tmp_path, small_off):
+    csv = tmp_path / "drift.csv"
+    code, text, err = run_cli(capsys, "drift", str(small_off), "bunny-small", "--levels", "0,0.6",
+                              "--frames", "vertex,area", "--csv", str(csv), "--json")
+    assert code == 0, err
+    rows = json.loads(text)["rows"]
+    assert [(r["level"], r["kind"]) for r in rows[:4]] == [(0.0, "vertex"), (0.0, "area"), (0.6, "vertex"),
+                                                           (0.6, "area")]
+    assert all(r["axis_drift_deg"] == 0.0 and r["centre_shift"] == 0.0 for r in rows if r["level"] == 0.0)
+    removed = {r["kind"]: r for r in rows[:4] if r["level"] == 0.6}
+    assert removed["vertex"]["vertices"] < 0.5 * load(small_off).n_vertices
+    # the surface moments hold where the vertex mean moves with the sampling density
+    assert 0 < removed["area"]["axis_drift_deg"] < removed["vertex"]["axis_drift_deg"]
+    assert csv.read_text().startswith("mesh,level,vertices,kind,axis_drift_deg,centre_shift,note")
+    code, text, err = run_cli(capsys, "drift", str(small_off), "--levels", "0.5")
+    assert code == 0 and "| volume |" in text.splitlines()[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--levels", "0.5,1.5"], "in [0, 1)"),
+        (["--levels", "half"], "comma-separated numbers"),
+        (["--frames", "vertex,solid"], "frame kinds must be some of"),
+    ],
+)
+def test_drift_bad_options_are_one_line_errors(capsys, small_off, argv, message):
+    code, text, err = run_cli(capsys, "drift", str(small_off), *argv)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1 and not text
