@@ -64,3 +64,17 @@ def test_a_bad_compiled_mode_is_a_config_error(small_bunny, monkeypatch):
     monkeypatch.setenv("MESHMARK_COMPILED", "sometimes")
     with pytest.raises(ConfigError, match="MESHMARK_COMPILED='sometimes'"):
         get_scheme("spoa").embed(small_bunny, 1)
+
+
+def test_without_numba_the_numpy_passes_run(small_bunny, monkeypatch):
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
+    monkeypatch.delitem(sys.modules, "meshmark.schemes._cut_kernel", raising=False)
+    with pytest.warns(RuntimeWarning, match="compiled passes are unavailable"):
+        assert spoa._compiled_kernel.__wrapped__() is None
+    monkeypatch.setattr(spoa, "_compiled_kernel", lambda: None)
+    mean = build_operator("mean", small_bunny.vertices, small_bunny.faces)
+    monkeypatch.setenv("MESHMARK_COMPILED", "always")
+    assert not spoa.use_compiled(mean, 10**6)
+    fallback, _ = get_scheme("spoa").embed(small_bunny, "no-numba-key-01")
+    plain, _ = _embed(small_bunny, "no-numba-key-01", "never", monkeypatch)
+    assert np.array_equal(fallback.vertices, plain.vertices)

@@ -29,6 +29,7 @@ import functools
 import math
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -300,8 +301,7 @@ def _cut_passes(s: _CutState, op, max_passes: int):
 
 def _compiled_cut_passes(s: _CutState, op, max_passes: int):
     """:func:`_cut_passes` compiled (:mod:`._cut_kernel`): the same watermark bit for bit."""
-    from ._cut_kernel import cut_passes
-
+    cut_passes = _compiled_kernel()
     Wt = op.radial_weights_t
     history = np.zeros(max(max_passes, 1), dtype=np.int64)
     weighted = s.weights is not None
@@ -334,18 +334,24 @@ def use_compiled(op, n_vertices: int) -> bool:
         raise ConfigError(
             f"MESHMARK_COMPILED={mode!r} is not a mode: use one of {', '.join(COMPILED_MODES)}"
         )
-    if mode == "never" or op.radial_weights_t is None or not _numba_available():
+    if mode == "never" or op.radial_weights_t is None:
         return False
     if mode == "always" or n_vertices >= COMPILED_MIN_VERTICES:
-        return True
-    return n_vertices >= COMPILED_LOADED_MIN_VERTICES and "numba" in sys.modules
+        return _compiled_kernel() is not None
+    loaded = "numba" in sys.modules
+    return n_vertices >= COMPILED_LOADED_MIN_VERTICES and loaded and _compiled_kernel() is not None
 
 
 @functools.cache
-def _numba_available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("numba") is not None
+def _compiled_kernel():
+    """The compiled cut passes, or None (with one warning) where numba cannot be imported."""
+    try:
+        from ._cut_kernel import cut_passes
+    except ImportError as exc:  # no wheel for this platform, or a broken install
+        warnings.warn(f"SPOA's compiled passes are unavailable ({exc}); running the numpy passes "
+                      "(the same watermark, slower)", RuntimeWarning, stacklevel=3)
+        return None
+    return cut_passes
 
 
 #: ``count``: the paper's tail shares N(I_r)/N(I); ``area``: shares of surface (beyond the paper)
@@ -678,12 +684,12 @@ class SPOA(Scheme):
         per_interval = self._member_ratios(j, d, wj, s_l, s_r, starts.size, member_weights)
         n_unused = int((~used).sum())
         marked = mesh.with_vertices(V, note=f"spoa watermark ({passes} passes)")
-        ratio = float(np.nanmean(per_interval))
         details = {
-            **self._interval_details(mesh, per_interval),
+            **self._interval_details(mesh, per_interval),  # raises if too few intervals were scored
             "moved_per_pass": history,
             "unused_vertices": n_unused,
         }
+        ratio = float(np.nanmean(per_interval))
         report = make_report(
             self, mesh, marked, iterations=passes, ratio=ratio, converged=converged,
             centre=anchor, details=details,
@@ -753,7 +759,8 @@ class SPOA(Scheme):
         inside &= theta < starts[jj] + self.t
         L = starts.size
         # one bincount over (interval, sign of d) slots: counts of negative, zero, positive d
-        slot = np.where(inside, 3 * jj + 1 + np.sign(d).astype(np.int64), 3 * L)
+        sign = np.sign(np.where(inside, d, 0.0)).astype(np.int64)  # d is NaN where H is undefined
+        slot = np.where(inside, 3 * jj + 1 + sign, 3 * L)
         per_slot = np.bincount(slot, minlength=3 * L + 1)[: 3 * L].reshape(L, 3)
         n_neg, n_pos = per_slot[:, 0], per_slot[:, 2]
         usable = self._usable(per_slot.sum(axis=1), n_neg, n_pos, w)
