@@ -9,7 +9,9 @@ operator sees only rotation-invariant quantities and satisfies eq 6,
 part in embedding or detection.
 
 Registered names: ``mean`` (eq 11), ``median``, ``knn``, and — in
-:mod:`meshmark.surface_operators` — ``quadric`` (eq 15) and ``bezier`` (eq 12–14).
+:mod:`meshmark.surface_operators` — ``quadric`` (eq 15) and ``bezier`` (eq 12–14); beyond the
+paper, ``ball-plane`` and ``ball-mean`` (:mod:`meshmark.ball_operators`) and ``heat``
+(:mod:`meshmark.heat_operator`).
 
 Examples
 --------
@@ -48,7 +50,7 @@ def operator_names() -> list[str]:
 
 
 def _load_builtin() -> None:
-    from . import ball_operators, surface_operators  # noqa: F401  (register their operators)
+    from . import ball_operators, heat_operator, surface_operators  # noqa: F401  (register their operators)
 
 
 def build_operator(name: str, vertices: np.ndarray, faces: np.ndarray, **params) -> NeighbourhoodOperator:
@@ -98,6 +100,10 @@ class NeighbourhoodOperator(ABC):
     #: False when ``H`` depends on the radii alone, so that :meth:`with_radii` takes
     #: ``points=None``
     uses_points: bool = True
+
+    #: True when ``H`` of a vertex reads only its ``support`` and not its own ``r`` (POA needs
+    #: that); False for operators whose weights reach every vertex (``heat``)
+    local: bool = True
 
     def with_radii(self, points: np.ndarray | None, radii: np.ndarray) -> np.ndarray:
         """``H(points)`` when the caller already has ``radii = |points|`` (same result);

@@ -12,8 +12,10 @@ import trimesh
 import meshmark.surface_operators as so
 from meshmark import data
 from meshmark.errors import ConfigError
+from meshmark.mesh import Mesh
 from meshmark.neighbourhood import ring_adjacency, vertex_adjacency
 from meshmark.operators import MeanOperator, build_operator, operator_names
+from meshmark.schemes import get_scheme
 from meshmark.surface_operators import BezierOperator, QuadricOperator
 
 SURFACE = ("quadric", "bezier")
@@ -170,6 +172,10 @@ def test_radial_move_keeps_own_h(small, name):
     V, F, P = small
     options = {"root": "centre"} if name == "quadric" else {}
     H = build_operator(name, V, F, **options)
+    if not H.local:  # weights over every vertex (heat): POA must refuse it instead
+        with pytest.raises(ConfigError, match="reads every vertex"):
+            get_scheme("poa", operator=name).prepare(Mesh(V, F))
+        return
     h = H(P)
     rng = np.random.default_rng(3)
     moved = _independent_vertices(H.support, V.shape[0], rng)
@@ -310,3 +316,62 @@ def test_bernstein_polynomials_eq13():
     h = 1e-6
     numeric = (so._bernstein3(tau + h)[0] - so._bernstein3(tau - h)[0]) / (2 * h)
     np.testing.assert_allclose(slope, numeric, atol=1e-8)
+
+
+# --- heat (beyond the paper): resolution-independent d_r ----------------------------------
+
+
+def test_cotangent_laplacian_is_exact_on_a_plane_and_symmetric():
+    from meshmark.heat_operator import cotangent_laplacian
+
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    L = cotangent_laplacian(np.asarray(sphere.vertices), np.asarray(sphere.faces))
+    assert abs(L - L.T).max() < 1e-12 and np.allclose(L @ np.ones(L.shape[0]), 0)
+    grid = trimesh.creation.box().subdivide().subdivide()  # a linear function on a plane: L f = 0 inside
+    V, F = np.asarray(grid.vertices), np.asarray(grid.faces)
+    L = cotangent_laplacian(V, F)
+    inside = np.all(np.abs(V[:, :2]) < 0.49, axis=1) & (V[:, 2] > 0.49)  # interior of the top face
+    assert inside.sum() > 5
+    np.testing.assert_allclose((L @ (2.0 * V[:, 0] + V[:, 1]))[inside], 0, atol=1e-12)
+
+
+def test_heat_detail_of_survivors_holds_under_decimation():
+    from scipy.spatial import cKDTree
+
+    import attacks
+    from meshmark.frame import canonical_frame
+
+    mesh = data.load("bunny")
+    frame = canonical_frame(mesh.vertices, mesh.faces, kind="area")
+
+    def details(m, name, **options):
+        op = build_operator(name, m.vertices, m.faces, **options)
+        r, _ = frame.polar(m.vertices)
+        return r - op.with_radii(m.vertices - frame.centre, r)
+
+    decimated, _ = attacks.apply_attack(mesh, "simplify", 0.7, seed=0)
+    _, match = cKDTree(mesh.vertices).query(decimated.vertices)
+    for name, options, low, high in (("mean", {}, 0.0, 0.6), ("heat", {"scale": 0.01}, 0.95, 1.0)):
+        before, after = details(mesh, name, **options)[match], details(decimated, name, **options)
+        correlation = np.corrcoef(before, after)[0, 1]
+        assert low < correlation < high, (name, correlation)
+
+
+def test_heat_operator_checks_its_options_and_scale_embedding_uses_it(small_bunny):
+    with pytest.raises(ConfigError, match="scale must be a number"):
+        build_operator("heat", small_bunny.vertices, small_bunny.faces, scale=0)
+    scheme = get_scheme("spoa-robust", operator="heat", strength=0.5)
+    marked, report = scheme.embed(small_bunny, "heat-embedding-key")
+    op = scheme._operator(small_bunny)
+    frame = scheme._frame(small_bunny.vertices, small_bunny.faces, "x")
+    r0, theta = frame.polar(small_bunny.vertices)
+    d0 = r0 - op.with_radii(None, r0)
+    r1, _ = frame.polar(marked.vertices)
+    d1 = r1 - op.with_radii(None, r1)
+    starts, w = scheme.intervals("heat-embedding-key")
+    member = scheme._membership(theta, d0, op.valid, starts, w)
+    inside = member >= 0
+    side = inside & (w[np.where(inside, member, 0)] * d0 > 0)
+    np.testing.assert_allclose(d1[side], 0.5 * d0[side], rtol=1e-6, atol=1e-9 * r0.max())  # the solve holds
+    unmarked = scheme.ratios(scheme.prepare(small_bunny), ["heat-embedding-key"])[0]
+    assert report.ratio < 0.8 * unmarked  # a half-shrunk side: fewer members beyond b·σ

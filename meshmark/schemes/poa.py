@@ -193,7 +193,14 @@ class POA(Scheme):
         return scheme_frame(self, vertices, faces, name)
 
     def _operator(self, mesh: Mesh):
-        return cached_operator(self, mesh)
+        op = cached_operator(self, mesh)
+        if not op.local:
+            raise ConfigError(
+                f"poa: operator {self._params['operator']!r} reads every vertex's r, its own included; "
+                "POA keeps a marked vertex's H by freezing its support, so use a local operator "
+                "(mean, median, knn, quadric, bezier)"
+            )
+        return op
 
     # ---- detection (eq 8-10) -----------------------------------------------------------
     def _prepare_with(self, mesh: Mesh, op) -> PoaPrepared:

@@ -65,6 +65,25 @@ DEFAULTS = {
 }
 
 
+def _solve_side(op, side: np.ndarray, rhs: np.ndarray, n: int, name: str) -> np.ndarray:
+    """Solve ``(I − S)_SS x = rhs`` by GMRES, where ``op.apply_linear`` applies ``S``."""
+    from scipy.sparse.linalg import LinearOperator, gmres
+
+    def matvec(x: np.ndarray) -> np.ndarray:
+        full = np.zeros(n)
+        full[side] = x
+        return x - op.apply_linear(full)[side]
+
+    system = LinearOperator((side.size, side.size), matvec=matvec, dtype=np.float64)
+    solution, info = gmres(system, rhs, rtol=1e-10, atol=0.0, restart=60, maxiter=50)
+    if info != 0:
+        raise InsufficientVerticesError(
+            f"{name}: the scale embedding's solve did not converge with operator {op.name!r} "
+            f"(GMRES info {info}); use a larger operator scale or the mean operator"
+        )
+    return solution
+
+
 @register_scheme("spoa-robust")
 class SpoaRobust(SPOA):
     """SPOA with an area-weighted frame and a smooth embedding (beyond the paper); see the
@@ -193,9 +212,9 @@ class SpoaRobust(SPOA):
 
         p = self._params
         op = self._operator(mesh)
-        if op.radial_weights_t is None:
+        if op.radial_weights_t is None and not hasattr(op, "apply_linear"):
             raise ConfigError(
-                f"spoa-robust: embedding='scale' needs an operator linear in r (mean, knn, ball-mean), "
+                f"spoa-robust: embedding='scale' needs an operator linear in r (mean, knn, ball-mean, heat), "
                 f"not {p['operator']!r}"
             )
         starts, w = self.intervals(key)
@@ -207,9 +226,12 @@ class SpoaRobust(SPOA):
         side = np.flatnonzero(inside & (w[np.where(inside, member, 0)] * d > 0))  # the labelled side
         if side.size == 0:
             raise InsufficientVerticesError(f"{mesh.name}: no vertex lies in a labelled SPOA interval")
-        W = op.radial_weights_t.T.tocsr()
-        system = (sp.identity(side.size, format="csr") - W[side][:, side]).tocsc()
-        full = spsolve(system, -d[side])  # Δr that flattens the side: new d_r = 0 there
+        if op.radial_weights_t is not None:
+            W = op.radial_weights_t.T.tocsr()
+            system = (sp.identity(side.size, format="csr") - W[side][:, side]).tocsc()
+            full = spsolve(system, -d[side])  # Δr that flattens the side: new d_r = 0 there
+        else:  # H = S r with S dense (heat): the same system, solved with S applied as an operator
+            full = _solve_side(op, side, -d[side], V.shape[0], mesh.name)
         strength = p["strength"]
         target = self._faithful_snr(mesh, key) if p["snr_db"] == "spoa" else p["snr_db"]
         if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
