@@ -17,6 +17,13 @@ decimation (README, "Beyond the paper"):
   its weights move with the embedded vertices (the ratio a mesh detects with is 0.11 where
   the embedding reached 0), so it is an option, not the default.
 
+* ``operator="heat"`` (:mod:`meshmark.heat_operator`, an option): ``r`` smoothed by implicit
+  heat flow with the cotangent Laplacian, so that ``d_r`` belongs to the surface, not its
+  sampling.  With ``operator_params={"scale": 0.002}`` (``configs/robust-heat.yaml``, 300 + 300
+  keys) it meets Table 2 on the Bunny at every level with far lower EERs at 30–70 %, and on the
+  Dino from 10 to 70 % (7.3e-3 at 70 % against 0.12 with ring-1), but not without attack
+  against wrong-marked keys (6.3e-8 against 1e-9), and it is worse on the Foot; not the default.
+
 * ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
   cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
   intervals of ``t = 0.7°`` and the detection threshold ``b = 0.3``.  With t = 1.4° it was
