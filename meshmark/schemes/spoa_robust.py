@@ -22,7 +22,10 @@ decimation (README, "Beyond the paper"):
   sampling.  With ``operator_params={"scale": 0.002}`` (``configs/robust-heat.yaml``, 300 + 300
   keys) it meets Table 2 on the Bunny at every level with far lower EERs at 30–70 %, and on the
   Dino from 10 to 70 % (7.3e-3 at 70 % against 0.12 with ring-1), but not without attack
-  against wrong-marked keys (6.3e-8 against 1e-9), and it is worse on the Foot; not the default.
+  against wrong-marked keys (6.3e-8 against 1e-9), and it is worse on the Foot.  With
+  ``t_deg=0.5, eps_deg=0.5`` as well (``configs/robust-heat-t05.yaml``) it meets Table 2 from 0
+  to 50 % on the Bunny, the Dino and the Horse against both kinds of wrong key; at 70 %
+  wrong-marked keys give 1.7e-5 / 0.018 / 0.040.  Not the default (no 1,000-key run yet).
 
 * ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
   cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
