@@ -63,32 +63,31 @@ def frame_drift(
     if unknown or not kinds:
         raise ConfigError(f"frame kinds must be some of {', '.join(FRAME_KINDS)}, got {list(kinds)!r}")
     diagonal = bbox_diagonal(mesh)
-    originals = {}
-    for kind in kinds:
-        try:
-            originals[kind] = canonical_frame(mesh.vertices, mesh.faces, kind=kind, name=mesh.name)
-        except MeshmarkError as exc:
-            originals[kind] = exc
+    originals = {kind: _frame_or_reason(mesh, kind) for kind in kinds}
     rows = []
     for level in levels:
         attacked, _ = attacks.apply_attack(mesh, attack, float(level), seed=seed)
         for kind in kinds:
-            axis, shift, note = math.nan, math.nan, ""
-            before = originals[kind]
-            try:
-                if isinstance(before, MeshmarkError):
-                    raise before
-                after = canonical_frame(attacked.vertices, attacked.faces, kind=kind, name=mesh.name)
-            except MeshmarkError as exc:
-                note = str(exc).split(": ", 1)[-1]
-            else:
-                axis = axis_angle_deg(before, after)
-                shift = float(np.linalg.norm(after.centre - before.centre) / diagonal)
+            axis, shift = math.nan, math.nan
+            before, note = originals[kind]
+            if before is not None:
+                after, note = _frame_or_reason(attacked, kind)
+                if after is not None:
+                    axis = axis_angle_deg(before, after)
+                    shift = float(np.linalg.norm(after.centre - before.centre) / diagonal)
             rows.append({
                 "mesh": label or mesh.name, "level": float(level), "vertices": attacked.n_vertices,
                 "kind": kind, "axis_drift_deg": axis, "centre_shift": shift, "note": note,
             })
     return pd.DataFrame(rows)
+
+
+def _frame_or_reason(mesh: Mesh, kind: str):
+    """``(frame, "")``, or ``(None, why)`` where this kind of frame cannot be built (an open mesh)."""
+    try:
+        return canonical_frame(mesh.vertices, mesh.faces, kind=kind, name=mesh.name), ""
+    except MeshmarkError as exc:
+        return None, str(exc).split(": ", 1)[-1]
 
 
 def drift_markdown(table: pd.DataFrame) -> str:

@@ -21,17 +21,11 @@ def _sigmas(sums, weighted, s_l, s_r):
         ss_neg = 0.0 if sums[1, m] < 0.0 else sums[1, m]  # np.maximum(x, 0): NaN stays NaN
         ss_pos = 0.0 if sums[3, m] < 0.0 else sums[3, m]
         if weighted:
-            s_l[m] = _root(ss_neg / sums[4, m] * n_neg / (n_neg - 1.0))
-            s_r[m] = _root(ss_pos / sums[5, m] * n_pos / (n_pos - 1.0))
+            s_l[m] = np.sqrt(ss_neg / sums[4, m] * n_neg / (n_neg - 1.0))
+            s_r[m] = np.sqrt(ss_pos / sums[5, m] * n_pos / (n_pos - 1.0))
         else:
-            s_l[m] = _root(ss_neg / (n_neg - 1.0))
-            s_r[m] = _root(ss_pos / (n_pos - 1.0))
-
-
-@njit(cache=True, error_model="numpy")
-def _root(x):
-    """``np.sqrt`` with numpy's answers for 0/0 and x/0 (NaN, inf) instead of an exception."""
-    return np.sqrt(x)
+            s_l[m] = np.sqrt(ss_neg / (n_neg - 1.0))
+            s_r[m] = np.sqrt(ss_pos / (n_pos - 1.0))
 
 
 @njit(cache=True)
