@@ -595,13 +595,16 @@ class SPOA(Scheme):
             out[use] = np.bincount(rows, weights=tail * weights, minlength=use.size) / mass
         return out
 
-    def ratios_by_orientation(self, prepared: SpoaPrepared, keys: Sequence[Key]) -> np.ndarray:
-        keys = list(keys)
+    def _concatenated_intervals(self, keys: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The intervals of many keys in one array: starts, labels and the key of each."""
         per_key = [self.intervals(k) for k in keys]
-        sizes = np.array([s.size for s, _ in per_key])
         starts = np.concatenate([s for s, _ in per_key])
         w = np.concatenate([x for _, x in per_key])
-        key_of = np.repeat(np.arange(len(keys)), sizes)
+        return starts, w, np.repeat(np.arange(len(keys)), [s.size for s, _ in per_key])
+
+    def ratios_by_orientation(self, prepared: SpoaPrepared, keys: Sequence[Key]) -> np.ndarray:
+        keys = list(keys)
+        starts, w, key_of = self._concatenated_intervals(keys)
         out = np.full((len(keys), 2), np.nan)
         b = self._params["b"]
         for o in (0, 1):
@@ -642,6 +645,7 @@ class SPOA(Scheme):
         frame = self._frame(V, F, mesh.name)
         anchor = frame.centre
         linear = op.radial_weights_t is not None  # H = W r: the points themselves are not needed
+        run = _compiled_cut_passes if use_compiled(op, V.shape[0]) else _cut_passes  # same watermark
         converged = False
         history: list[int] = []
         passes = 0
@@ -664,7 +668,6 @@ class SPOA(Scheme):
             sums = _SideSums(j, d, starts.size, member_weights)
             state = _CutState(V, anchor, frame, r, H, idx, position, j, wj, d, value, sums,
                               member_weights, w, b, deposit, margin, linear)
-            run = _compiled_cut_passes if use_compiled(op, V.shape[0]) else _cut_passes
             n_run, moved, s_l, s_r = run(state, op, p["max_iterations"] - passes)
             passes += n_run
             history.extend(moved)

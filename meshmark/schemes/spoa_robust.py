@@ -192,10 +192,7 @@ class SpoaRobust(SPOA):
         if self._params["statistic"] == "tail":
             return super().ratios_by_orientation(prepared, keys)
         keys = list(keys)
-        per_key = [self.intervals(k) for k in keys]
-        starts = np.concatenate([s for s, _ in per_key])
-        w = np.concatenate([x for _, x in per_key])
-        key_of = np.repeat(np.arange(len(keys)), [s.size for s, _ in per_key])
+        starts, w, key_of = self._concatenated_intervals(keys)
         out = np.full((len(keys), 2), np.nan)
         for o in (0, 1):
             lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(prepared.theta_sorted[o], prepared.prefix,
