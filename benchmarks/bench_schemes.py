@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 
 import meshmark
+from meshmark import compiled
 from meshmark.mesh import Mesh
-from meshmark.schemes import get_scheme, spoa
+from meshmark.schemes import get_scheme
 
 
 def subdivided(mesh: Mesh, iterations: int) -> Mesh:
@@ -112,7 +113,7 @@ def main() -> None:
             calibrated = median_time(
                 lambda i, m=marked, n=n_ref: fresh().detect(m, "bench-key-0000", n_reference=n), repeat
             )
-            auto = "always" if mesh.n_vertices >= spoa.COMPILED_MIN_VERTICES else "never"  # what auto picks
+            auto = "always" if mesh.n_vertices >= compiled.MIN_VERTICES else "never"  # what auto picks
             timed_fresh = name == "spoa" and mode == auto
             new_process = fresh_process_embed(mesh, min(repeat, 3)) if timed_fresh else float("nan")
             passes = statistics.median(r.iterations for r in reports)

@@ -32,6 +32,7 @@ from collections.abc import Callable
 import numpy as np
 import scipy.sparse as sp
 
+from . import compiled
 from .errors import ConfigError
 from .neighbourhood import degrees, unique_edges, vertex_adjacency
 from .registry import class_registrar
@@ -142,21 +143,39 @@ class MeanOperator(NeighbourhoodOperator):
 
     Kept as the edge list: ``H`` is two weighted bincounts over the edges, and the
     sparse matrices (``support``, ``radial_weights_t``) are built only if asked for
-    (POA and embedding need them, detection does not).
+    (POA and embedding need them, detection does not).  While the compiled kernels are
+    active (:mod:`meshmark.compiled`) the edges, the adjacency and ``H`` come from
+    :mod:`meshmark._ring_kernel` instead: the same values, bit for bit.
     """
 
     uses_points = False
+    #: below this the kernel's buckets lose to numpy's sort of the edge keys, which then fits
+    #: in cache (measured: 4.8 against 3.4 ms on the Bunny, 18 against 31 ms at 139k vertices)
+    compiled_min_vertices = 100_000
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         n = vertices.shape[0]
         self._n = n
-        self._u, self._v = unique_edges(faces, n)
-        deg = np.bincount(self._u, minlength=n) + np.bincount(self._v, minlength=n)
+        self._support: sp.csr_matrix | None = None
+        self._weights_t: sp.csr_matrix | None = None
+        self._kernel = None
+        if compiled.active(n, min_vertices=self.compiled_min_vertices):
+            from . import _ring_kernel
+
+            self._kernel = _ring_kernel
+            F = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
+            indptr, indices, self._u, self._v = _ring_kernel.ring_one(F, n)
+            if indptr[-1] < np.iinfo(np.int32).max:
+                indptr = indptr.astype(np.int32)  # as scipy's own CSR
+            ones = np.ones(indices.size, dtype=np.int8)
+            self._support = sp.csr_matrix((ones, indices, indptr), shape=(n, n))
+            deg = np.diff(indptr)
+        else:
+            self._u, self._v = unique_edges(faces, n)
+            deg = np.bincount(self._u, minlength=n) + np.bincount(self._v, minlength=n)
         self.valid = deg > 0
         with np.errstate(divide="ignore"):
             self._inv_degree = np.where(self.valid, 1.0 / np.maximum(deg, 1), np.nan)
-        self._support: sp.csr_matrix | None = None
-        self._weights_t: sp.csr_matrix | None = None
 
     @property
     def support(self) -> sp.csr_matrix:
@@ -186,6 +205,10 @@ class MeanOperator(NeighbourhoodOperator):
 
     def with_radii(self, points: np.ndarray | None, radii: np.ndarray) -> np.ndarray:
         r = radii
+        if self._kernel is not None:
+            A = self._support
+            return self._kernel.ring_mean(A.indptr, A.indices, np.ascontiguousarray(r, dtype=np.float64),
+                                          self._inv_degree)  # eq 11
         n, u, v = self._n, self._u, self._v
         total = np.bincount(u, weights=r[v], minlength=n) + np.bincount(v, weights=r[u], minlength=n)
         return total * self._inv_degree  # eq 11

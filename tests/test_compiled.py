@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from meshmark import compiled
 from meshmark.errors import ConfigError
 from meshmark.operators import build_operator
 from meshmark.schemes import get_scheme, spoa
@@ -42,22 +43,33 @@ def test_compiled_passes_match_when_the_passes_run_out(bunny, monkeypatch):
     assert compiled_report.details["interval_ratios"] == plain_report.details["interval_ratios"]
 
 
-def test_when_the_compiled_passes_are_used(small_bunny, monkeypatch):
-    mean = build_operator("mean", small_bunny.vertices, small_bunny.faces)
-    median = build_operator("median", small_bunny.vertices, small_bunny.faces)
-    monkeypatch.setenv("MESHMARK_COMPILED", "auto")
-    assert spoa.use_compiled(mean, spoa.COMPILED_MIN_VERTICES)
-    import numba  # noqa: F401  (loaded: then smaller meshes pay too)
+def test_when_the_compiled_kernels_run(monkeypatch):
+    import numba
 
-    assert spoa.use_compiled(mean, spoa.COMPILED_LOADED_MIN_VERTICES)
-    assert not spoa.use_compiled(mean, spoa.COMPILED_LOADED_MIN_VERTICES - 1)
+    loads = []
+    monkeypatch.setattr(compiled, "available", lambda: loads.append(1) or True)  # stands for the import
+    monkeypatch.setenv("MESHMARK_COMPILED", "auto")
     monkeypatch.delitem(sys.modules, "numba")
-    assert not spoa.use_compiled(mean, spoa.COMPILED_MIN_VERTICES - 1)
+    assert not compiled.active(compiled.MIN_VERTICES)  # never loads numba itself
+    assert not compiled.wanted(compiled.MIN_VERTICES - 1)
+    assert not loads
+    assert compiled.wanted(compiled.MIN_VERTICES)  # an embedding this large loads it
+    assert loads
+    monkeypatch.setitem(sys.modules, "numba", numba)
+    assert compiled.active(compiled.LOADED_MIN_VERTICES) and compiled.wanted(compiled.LOADED_MIN_VERTICES)
+    assert not compiled.active(compiled.LOADED_MIN_VERTICES - 1)
     monkeypatch.setenv("MESHMARK_COMPILED", "always")
-    assert spoa.use_compiled(mean, 10)
-    assert not spoa.use_compiled(median, 10**6)  # H is not linear in r: numpy recomputes it
+    assert compiled.active(10) and compiled.wanted(10)
     monkeypatch.setenv("MESHMARK_COMPILED", "never")
-    assert not spoa.use_compiled(mean, 10**6)
+    assert not compiled.active(10**7) and not compiled.wanted(10**7)
+
+
+def test_the_median_operator_runs_the_numpy_passes(small_bunny, monkeypatch):
+    called = []
+    monkeypatch.setattr(spoa, "_compiled_cut_passes", lambda *a: called.append(a))
+    monkeypatch.setenv("MESHMARK_COMPILED", "always")
+    get_scheme("spoa", operator="median").embed(small_bunny, "median-key")  # H is not linear in r
+    assert not called
 
 
 def test_a_bad_compiled_mode_is_a_config_error(small_bunny, monkeypatch):
@@ -66,15 +78,52 @@ def test_a_bad_compiled_mode_is_a_config_error(small_bunny, monkeypatch):
         get_scheme("spoa").embed(small_bunny, 1)
 
 
-def test_without_numba_the_numpy_passes_run(small_bunny, monkeypatch):
+def test_without_numba_numpy_runs(small_bunny, monkeypatch):
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
-    monkeypatch.delitem(sys.modules, "meshmark.schemes._cut_kernel", raising=False)
-    with pytest.warns(RuntimeWarning, match="compiled passes are unavailable"):
-        assert spoa._compiled_kernel.__wrapped__() is None
-    monkeypatch.setattr(spoa, "_compiled_kernel", lambda: None)
-    mean = build_operator("mean", small_bunny.vertices, small_bunny.faces)
+    with pytest.warns(RuntimeWarning, match="compiled kernels are unavailable"):
+        assert compiled.available.__wrapped__() is False
+    monkeypatch.setattr(compiled, "available", lambda: False)
     monkeypatch.setenv("MESHMARK_COMPILED", "always")
-    assert not spoa.use_compiled(mean, 10**6)
+    assert not compiled.active(10**6) and not compiled.wanted(10**6)
     fallback, _ = get_scheme("spoa").embed(small_bunny, "no-numba-key-01")
     plain, _ = _embed(small_bunny, "no-numba-key-01", "never", monkeypatch)
     assert np.array_equal(fallback.vertices, plain.vertices)
+
+
+def _ring_mesh_cases(bunny):
+    """The Bunny, and a small mesh with a degenerate face, an isolated vertex and a
+    high-valence fan."""
+    yield bunny.vertices, bunny.faces
+    rim = 40
+    fan = [[0, 1 + k, 1 + (k + 1) % rim] for k in range(rim)]
+    faces = np.array(fan + [[3, 3, 7], [5, 9, 9], [2, 1, 2]])
+    vertices = np.random.default_rng(4).normal(size=(rim + 2, 3))  # the last vertex is isolated
+    yield vertices, faces
+
+
+def test_the_compiled_ring_one_neighbourhood_equals_numpys(bunny, monkeypatch):
+    for vertices, faces in _ring_mesh_cases(bunny):
+        monkeypatch.setenv("MESHMARK_COMPILED", "never")
+        plain = build_operator("mean", vertices, faces)
+        monkeypatch.setenv("MESHMARK_COMPILED", "always")
+        fast = build_operator("mean", vertices, faces)
+        assert plain._kernel is None and fast._kernel is not None
+        assert np.array_equal(fast._u, plain._u) and np.array_equal(fast._v, plain._v)
+        assert np.array_equal(fast.valid, plain.valid)
+        for name in ("support", "radial_weights_t"):
+            a, b = getattr(plain, name), getattr(fast, name)
+            assert a.has_canonical_format and b.has_canonical_format
+            assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
+            assert np.array_equal(a.data, b.data) and a.data.dtype == b.data.dtype
+        points = vertices - vertices.mean(axis=0)
+        assert np.array_equal(fast(points), plain(points), equal_nan=True)  # eq 11, bit for bit
+
+
+def test_the_ring_one_kernel_waits_for_large_meshes(small_bunny, monkeypatch):
+    import numba  # noqa: F401  (loaded)
+
+    monkeypatch.setenv("MESHMARK_COMPILED", "auto")
+    op = build_operator("mean", small_bunny.vertices, small_bunny.faces)
+    assert op._kernel is None  # below MeanOperator.compiled_min_vertices numpy's sort is faster
+    monkeypatch.setattr(type(op), "compiled_min_vertices", 10)
+    assert build_operator("mean", small_bunny.vertices, small_bunny.faces)._kernel is not None

@@ -25,16 +25,13 @@ Readings of the paper (README, "How meshmark reads the paper"):
 
 from __future__ import annotations
 
-import functools
 import math
-import os
-import sys
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import compiled
 from ..errors import ConfigError, InsufficientVerticesError
 from ..frame import FRAME_KINDS
 from ..keys import Key, key_streams
@@ -301,7 +298,8 @@ def _cut_passes(s: _CutState, op, max_passes: int):
 
 def _compiled_cut_passes(s: _CutState, op, max_passes: int):
     """:func:`_cut_passes` compiled (:mod:`._cut_kernel`): the same watermark bit for bit."""
-    cut_passes = _compiled_kernel()
+    from ._cut_kernel import cut_passes
+
     Wt = op.radial_weights_t
     history = np.zeros(max(max_passes, 1), dtype=np.int64)
     weighted = s.weights is not None
@@ -313,45 +311,6 @@ def _compiled_cut_passes(s: _CutState, op, max_passes: int):
         int(max_passes), history,
     )
     return int(passes), history[:passes].tolist(), s_l, s_r
-
-
-#: how SPOA's cut passes run: ``"auto"`` (the default) compiles them (numba) for meshes of
-#: ``COMPILED_MIN_VERTICES`` or more, or of ``COMPILED_LOADED_MIN_VERTICES`` or more once numba
-#: is loaded in the process; ``"always"`` / ``"never"`` as they say.  The environment variable
-#: ``MESHMARK_COMPILED`` chooses.  Both give the same watermark bit for bit: only the time
-#: differs (loading numba and the cached kernel costs ~1 s per process, which pays for itself
-#: in one embedding from ~500k vertices, and from ~20k vertices once it has been paid)
-COMPILED_MODES = ("auto", "always", "never")
-COMPILED_MIN_VERTICES = 500_000
-COMPILED_LOADED_MIN_VERTICES = 20_000
-
-
-def use_compiled(op, n_vertices: int) -> bool:
-    """Whether an embedding with operator ``op`` on ``n_vertices`` runs the compiled passes
-    (only operators linear in ``r`` have them)."""
-    mode = os.environ.get("MESHMARK_COMPILED", "auto").strip().lower() or "auto"
-    if mode not in COMPILED_MODES:
-        raise ConfigError(
-            f"MESHMARK_COMPILED={mode!r} is not a mode: use one of {', '.join(COMPILED_MODES)}"
-        )
-    if mode == "never" or op.radial_weights_t is None:
-        return False
-    if mode == "always" or n_vertices >= COMPILED_MIN_VERTICES:
-        return _compiled_kernel() is not None
-    loaded = "numba" in sys.modules
-    return n_vertices >= COMPILED_LOADED_MIN_VERTICES and loaded and _compiled_kernel() is not None
-
-
-@functools.cache
-def _compiled_kernel():
-    """The compiled cut passes, or None (with one warning) where numba cannot be imported."""
-    try:
-        from ._cut_kernel import cut_passes
-    except ImportError as exc:  # no wheel for this platform, or a broken install
-        warnings.warn(f"SPOA's compiled passes are unavailable ({exc}); running the numpy passes "
-                      "(the same watermark, slower)", RuntimeWarning, stacklevel=3)
-        return None
-    return cut_passes
 
 
 #: ``count``: the paper's tail shares N(I_r)/N(I); ``area``: shares of surface (beyond the paper)
@@ -639,13 +598,15 @@ class SPOA(Scheme):
         p = self._params
         b, deposit, margin = p["b"], p["deposit"], p["margin"]
         starts, w = self.intervals(key)
+        fast = compiled.wanted(mesh.n_vertices)  # first: it may load numba for the operator too
         op = self._operator(mesh)
         V = mesh.vertices.copy()
         F = mesh.faces
         frame = self._frame(V, F, mesh.name)
         anchor = frame.centre
         linear = op.radial_weights_t is not None  # H = W r: the points themselves are not needed
-        run = _compiled_cut_passes if use_compiled(op, V.shape[0]) else _cut_passes  # same watermark
+        # compiled passes for operators linear in r, i.e. with W (the same watermark)
+        run = _compiled_cut_passes if fast and linear else _cut_passes
         converged = False
         history: list[int] = []
         passes = 0
