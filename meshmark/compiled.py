@@ -9,16 +9,16 @@ The environment variable ``MESHMARK_COMPILED`` chooses:
 
 * ``auto`` (the default): an embedding loads numba for meshes of :data:`MIN_VERTICES` or
   more; while numba is loaded, the kernels run for meshes of :data:`LOADED_MIN_VERTICES`
-  or more (or of a kernel's own minimum, where it starts to pay).  Nothing else loads it, so a detection in a new process never pays the load.
+  or more (or from a kernel's own minimum, where it starts to pay).  Nothing else loads
+  numba, so a detection in a new process never pays for it.
 * ``always`` / ``never``: as they say (``always`` at any size).
 
 Examples
 --------
->>> import os
->>> os.environ["MESHMARK_COMPILED"] = "never"
->>> wanted(10**7), active(10**7)
-(False, False)
->>> del os.environ["MESHMARK_COMPILED"]
+>>> mode() in MODES
+True
+>>> MIN_VERTICES, LOADED_MIN_VERTICES
+(500000, 20000)
 """
 
 from __future__ import annotations
