@@ -375,3 +375,30 @@ def test_heat_operator_checks_its_options_and_scale_embedding_uses_it(small_bunn
     np.testing.assert_allclose(d1[side], 0.5 * d0[side], rtol=1e-6, atol=1e-9 * r0.max())  # the solve holds
     unmarked = scheme.ratios(scheme.prepare(small_bunny), ["heat-embedding-key"])[0]
     assert report.ratio < 0.8 * unmarked  # a half-shrunk side: fewer members beyond b·σ
+
+
+def test_refresh_flattens_against_the_marked_meshs_own_heat_operator(small_bunny):
+    key = "heat-refresh-key-01"
+    ratios = {}
+    for refresh in (0, 2):
+        scheme = get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, strength=1.0,
+                            refresh=refresh)
+        marked, report = scheme.embed(small_bunny, key)
+        read = get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, refresh=refresh)
+        ratios[refresh] = float(read.ratios(read.prepare(marked), [key])[0])  # as detection reads it
+        assert report.iterations == 1 + refresh
+        if refresh:
+            assert report.ratio == pytest.approx(ratios[refresh], abs=1e-12)  # the report reads the same
+    # the weights moved with the vertices: without refresh the mark reads weaker than with it
+    assert ratios[2] < 0.7 * ratios[0]
+
+
+@pytest.mark.parametrize("params, message", [
+    ({"refresh": -1}, "refresh must be an integer"),
+    ({"refresh": 1.5}, "refresh must be an integer"),
+    ({"refresh": True}, "refresh must be an integer"),
+    ({"refresh": 1, "embedding": "cut"}, "refresh applies only"),
+])
+def test_refresh_is_checked(params, message):
+    with pytest.raises(ConfigError, match=message):
+        get_scheme("spoa-robust", **params)

@@ -53,6 +53,7 @@ import numpy as np
 from ..errors import ConfigError, InsufficientVerticesError
 from ..keys import Key
 from ..mesh import Mesh
+from ..operators import build_operator
 from .base import EmbedReport, register_scheme
 from .common import make_report, radial_move
 from .spoa import SPOA
@@ -135,6 +136,13 @@ class SpoaRobust(SPOA):
         ``1 − strength``, which this reads directly, from every vertex of the interval
         rather than from a count beyond a threshold.  ``DetectionResult.ratio`` then holds
         this statistic.
+    refresh : int, 0..10
+        ``"scale"`` only (beyond the paper): after flattening the labelled sides against the
+        original's operator, flatten them again against the operator of the mesh so marked,
+        this many times, then scale the whole displacement to ``snr_db`` (or by
+        ``strength``).  For operators whose weights move with the vertices (``heat``: its
+        cotangent weights and areas), which a marked mesh otherwise reads with other weights
+        than the embedding used; 0 (default) for the ring-1 mean, whose weights are counts.
     **params
         Every other :class:`~meshmark.schemes.spoa.SPOA` parameter.
 
@@ -158,6 +166,7 @@ class SpoaRobust(SPOA):
         strength: float = _UNSET,
         snr_db: float | str | None = _UNSET,
         statistic: str = "tail",
+        refresh: int = 0,
         **params,
     ) -> None:
         if statistic not in STATISTICS:
@@ -178,6 +187,10 @@ class SpoaRobust(SPOA):
         numeric = isinstance(snr_db, (int, float)) and not isinstance(snr_db, bool)
         if snr_db is not None and snr_db != "spoa" and not (numeric and math.isfinite(snr_db)):
             raise ConfigError(f"spoa-robust: snr_db must be a finite number of dB or 'spoa', got {snr_db!r}")
+        if not isinstance(refresh, (int, np.integer)) or isinstance(refresh, bool) or not 0 <= refresh <= 10:
+            raise ConfigError(f"spoa-robust: refresh must be an integer in 0..10, got {refresh!r}")
+        if embedding == "cut" and refresh:
+            raise ConfigError("spoa-robust: refresh applies only to embedding='scale'")
         if embedding == "cut" and snr_db is not None:
             raise ConfigError("spoa-robust: snr_db applies only to embedding='scale'")
         self._params.update(
@@ -185,6 +198,7 @@ class SpoaRobust(SPOA):
             strength=float(strength),
             snr_db=snr_db if snr_db in (None, "spoa") else float(snr_db),
             statistic=statistic,
+            refresh=int(refresh),
         )
         self.higher_is_marked = statistic == "spread"
 
@@ -213,10 +227,28 @@ class SpoaRobust(SPOA):
         """SNR (eq 30) of the paper's ``spoa`` (its defaults) on this mesh with this key."""
         return float(SPOA().embed(mesh, key)[1].snr_db)
 
-    def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+    def _flattening(self, V: np.ndarray, F: np.ndarray, op, starts: np.ndarray, w: np.ndarray, name: str):
+        """``Δr`` that makes ``d_r`` 0 on every labelled side (eq 16, neighbours' moves included),
+        those side vertices, ``r`` and the frame of the mesh ``(V, F)`` read with ``op``."""
         import scipy.sparse as sp
         from scipy.sparse.linalg import spsolve
 
+        frame = self._frame(V, F, name)
+        r, _, H, _, _, member = self._members(V, F, frame, op, starts, w)
+        d = r - H  # eq 16
+        inside = member >= 0
+        side = np.flatnonzero(inside & (w[np.where(inside, member, 0)] * d > 0))  # the labelled side
+        if side.size == 0:
+            raise InsufficientVerticesError(f"{name}: no vertex lies in a labelled SPOA interval")
+        if op.radial_weights_t is not None:
+            W = op.radial_weights_t.T.tocsr()
+            system = (sp.identity(side.size, format="csr") - W[side][:, side]).tocsc()
+            full = spsolve(system, -d[side])  # Δr that flattens the side: new d_r = 0 there
+        else:  # H = S r with S dense (heat): the same system, solved with S applied as an operator
+            full = _solve_side(op, side, -d[side], V.shape[0], name)
+        return full, side, r, frame
+
+    def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         p = self._params
         op = self._operator(mesh)
         if op.radial_weights_t is None and not hasattr(op, "apply_linear"):
@@ -226,26 +258,31 @@ class SpoaRobust(SPOA):
             )
         starts, w = self.intervals(key)
         V = mesh.vertices.copy()
-        frame = self._frame(V, mesh.faces, mesh.name)
-        r, _, H, _, _, member = self._members(V, mesh.faces, frame, op, starts, w)
-        d = r - H  # eq 16
-        inside = member >= 0
-        side = np.flatnonzero(inside & (w[np.where(inside, member, 0)] * d > 0))  # the labelled side
-        if side.size == 0:
-            raise InsufficientVerticesError(f"{mesh.name}: no vertex lies in a labelled SPOA interval")
-        if op.radial_weights_t is not None:
-            W = op.radial_weights_t.T.tocsr()
-            system = (sp.identity(side.size, format="csr") - W[side][:, side]).tocsc()
-            full = spsolve(system, -d[side])  # Δr that flattens the side: new d_r = 0 there
-        else:  # H = S r with S dense (heat): the same system, solved with S applied as an operator
-            full = _solve_side(op, side, -d[side], V.shape[0], mesh.name)
+        full, side, r, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w, mesh.name)
         strength = p["strength"]
         target = self._faithful_snr(mesh, key) if p["snr_db"] == "spoa" else p["snr_db"]
-        if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
-            signal = float(np.sum(mesh.vertices * mesh.vertices))
-            strength = min(1.0, math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10))))
-        radial_move(V, side, r[side] + strength * full, frame.centre, frame)
+        signal = float(np.sum(mesh.vertices * mesh.vertices))
+        if p["refresh"] == 0:
+            if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
+                strength = min(1.0, math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10))))
+            radial_move(V, side, r[side] + strength * full, frame.centre, frame)
+        else:
+            # flatten fully, then again against the operator of the mesh so marked (its weights
+            # moved with the vertices), ``refresh`` times; then scale the whole displacement
+            radial_move(V, side, r[side] + full, frame.centre, frame)
+            for _ in range(p["refresh"]):
+                own = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
+                full, side, r, frame = self._flattening(V, mesh.faces, own, starts, w, mesh.name)
+                radial_move(V, side, r[side] + full, frame.centre, frame)
+            if target is not None:  # eq 30 on the total displacement (approximately linear)
+                moved = float(np.sum((V - mesh.vertices) ** 2))
+                strength = min(1.0, math.sqrt(signal / (moved * 10 ** (target / 10))))
+            else:
+                strength = p["strength"]
+            V = mesh.vertices + strength * (V - mesh.vertices)
         marked = mesh.with_vertices(V, note=f"spoa-robust scaled watermark (strength {strength:.4g})")
+        if p["refresh"]:  # read as detection will: with the marked mesh's own operator
+            op = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
         per_interval = self.interval_ratios(self._prepare_with(marked, op), key, 0)
         details = {
             **self._interval_details(mesh, per_interval),
@@ -254,7 +291,7 @@ class SpoaRobust(SPOA):
             "moved_vertices_planned": int(side.size),
         }
         report = make_report(
-            self, mesh, marked, iterations=1, ratio=float(np.nanmean(per_interval)), converged=True,
-            centre=frame.centre, details=details,
+            self, mesh, marked, iterations=1 + p["refresh"], ratio=float(np.nanmean(per_interval)),
+            converged=True, centre=frame.centre, details=details,
         )
         return marked, report
