@@ -402,3 +402,14 @@ def test_refresh_flattens_against_the_marked_meshs_own_heat_operator(small_bunny
 def test_refresh_is_checked(params, message):
     with pytest.raises(ConfigError, match=message):
         get_scheme("spoa-robust", **params)
+
+
+def test_refresh_spends_no_more_than_the_snr_target(small_bunny):
+    key = "heat-refresh-key-02"
+    options = {"operator": "heat", "operator_params": {"scale": 0.004}}
+    _, flat = get_scheme("spoa-robust", strength=1.0, **options).embed(small_bunny, key)
+    target = flat.snr_db - 1.0  # room for part of the corrections only
+    _, report = get_scheme("spoa-robust", snr_db=target, refresh=3, **options).embed(small_bunny, key)
+    assert report.details["strength"] == 1.0  # the first flattening fits the target
+    assert 1 <= report.details["refresh_corrections"] <= 3
+    assert report.snr_db == pytest.approx(target, abs=1e-6)  # the last correction was cut to the budget

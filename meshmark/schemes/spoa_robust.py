@@ -227,12 +227,11 @@ class SpoaRobust(SPOA):
         """SNR (eq 30) of the paper's ``spoa`` (its defaults) on this mesh with this key."""
         return float(SPOA().embed(mesh, key)[1].snr_db)
 
-    def _flattening(self, V: np.ndarray, F: np.ndarray, op, starts: np.ndarray, w: np.ndarray, name: str):
-        """``Δr`` that makes ``d_r`` 0 on every labelled side (eq 16, neighbours' moves included),
-        those side vertices, ``r`` and the frame of the mesh ``(V, F)`` read with ``op``."""
-        import scipy.sparse as sp
-        from scipy.sparse.linalg import spsolve
-
+    def _flattening(self, V: np.ndarray, F: np.ndarray, op, starts: np.ndarray, w: np.ndarray, name: str,
+                    solve: bool = True):
+        """``Δr`` that makes ``d_r`` 0 on every labelled side (eq 16, neighbours' moves included;
+        None unless ``solve``), those side vertices, ``r``, the sides' ``d_r`` and the frame of
+        the mesh ``(V, F)`` read with ``op``."""
         frame = self._frame(V, F, name)
         r, _, H, _, _, member = self._members(V, F, frame, op, starts, w)
         d = r - H  # eq 16
@@ -240,13 +239,62 @@ class SpoaRobust(SPOA):
         side = np.flatnonzero(inside & (w[np.where(inside, member, 0)] * d > 0))  # the labelled side
         if side.size == 0:
             raise InsufficientVerticesError(f"{name}: no vertex lies in a labelled SPOA interval")
+        full = self._side_solve(op, side, -d[side], name) if solve else None
+        return full, side, r, d[side], frame
+
+    @staticmethod
+    def _heights(op, V: np.ndarray, frame) -> np.ndarray:
+        """``H`` of the mesh ``V`` in ``frame``."""
+        r, _ = frame.polar(V)
+        return op.with_radii(V - frame.centre if op.uses_points else None, r)
+
+    @staticmethod
+    def _side_solve(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarray:
+        """``Δr`` on ``side`` that changes the side's ``d_r`` by ``change``, neighbours' moves
+        included: ``(I − W)_SS Δr = change``."""
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import spsolve
+
         if op.radial_weights_t is not None:
             W = op.radial_weights_t.T.tocsr()
             system = (sp.identity(side.size, format="csr") - W[side][:, side]).tocsc()
-            full = spsolve(system, -d[side])  # Δr that flattens the side: new d_r = 0 there
-        else:  # H = S r with S dense (heat): the same system, solved with S applied as an operator
-            full = _solve_side(op, side, -d[side], V.shape[0], name)
-        return full, side, r, frame
+            return spsolve(system, change)
+        # H = S r with S dense (heat): the same system, solved with S applied as an operator
+        return _solve_side(op, side, change, op.valid.size, name)
+
+    def _refreshed(self, mesh: Mesh, V: np.ndarray, starts: np.ndarray, w: np.ndarray,
+                   goal: np.ndarray, strength: float, signal: float,
+                   target: float | None) -> tuple[np.ndarray, int]:
+        """``V`` corrected ``refresh`` times as the marked mesh reads itself, with its own operator
+        and frame (heat's weights move with the vertices): each labelled side of that reading
+        towards ``goal`` (``(1 − strength)·d_r`` of the original, NaN where a vertex was not on
+        the side: then of its ``d_r`` now), within the SNR target: a correction that would
+        overspend it is applied only in part, and is the last; returns ``V`` and the corrections made."""
+        p = self._params
+        for done in range(p["refresh"]):
+            own = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
+            _, side, r, d, frame = self._flattening(V, mesh.faces, own, starts, w, mesh.name, solve=False)
+            wanted = np.where(np.isnan(goal[side]), (1.0 - strength) * d, goal[side])
+            new = V.copy()
+            radial_move(new, side, r[side] + self._side_solve(own, side, wanted - d, mesh.name),
+                        frame.centre, frame)
+            if target is None:
+                V = new
+                continue
+            # eq 30: the largest share of this correction whose total displacement meets the target
+            budget = signal / 10 ** (target / 10)
+            before, step = V - mesh.vertices, new - V
+            # |before + s·step|² = a s² + b s + c
+            a, b, c = (float(np.sum(step * step)), 2.0 * float(np.sum(before * step)),
+                       float(np.sum(before * before)))
+            if c + b + a <= budget:
+                V = new
+                continue
+            share = 0.0
+            if c < budget:
+                share = (-b + math.sqrt(max(b * b - 4.0 * a * (c - budget), 0.0))) / (2.0 * a)
+            return V + min(max(share, 0.0), 1.0) * step, done + 1
+        return V, p["refresh"]
 
     def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         p = self._params
@@ -258,28 +306,18 @@ class SpoaRobust(SPOA):
             )
         starts, w = self.intervals(key)
         V = mesh.vertices.copy()
-        full, side, r, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w, mesh.name)
+        full, side, r, d_side, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w, mesh.name)
         strength = p["strength"]
         target = self._faithful_snr(mesh, key) if p["snr_db"] == "spoa" else p["snr_db"]
         signal = float(np.sum(mesh.vertices * mesh.vertices))
-        if p["refresh"] == 0:
-            if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
-                strength = min(1.0, math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10))))
-            radial_move(V, side, r[side] + strength * full, frame.centre, frame)
-        else:
-            # flatten fully, then again against the operator of the mesh so marked (its weights
-            # moved with the vertices), ``refresh`` times; then scale the whole displacement
-            radial_move(V, side, r[side] + full, frame.centre, frame)
-            for _ in range(p["refresh"]):
-                own = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
-                full, side, r, frame = self._flattening(V, mesh.faces, own, starts, w, mesh.name)
-                radial_move(V, side, r[side] + full, frame.centre, frame)
-            if target is not None:  # eq 30 on the total displacement (approximately linear)
-                moved = float(np.sum((V - mesh.vertices) ** 2))
-                strength = min(1.0, math.sqrt(signal / (moved * 10 ** (target / 10))))
-            else:
-                strength = p["strength"]
-            V = mesh.vertices + strength * (V - mesh.vertices)
+        if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
+            strength = min(1.0, math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10))))
+        radial_move(V, side, r[side] + strength * full, frame.centre, frame)
+        corrections = 0
+        if p["refresh"]:
+            goal = np.full(V.shape[0], np.nan)
+            goal[side] = (1.0 - strength) * d_side
+            V, corrections = self._refreshed(mesh, V, starts, w, goal, strength, signal, target)
         marked = mesh.with_vertices(V, note=f"spoa-robust scaled watermark (strength {strength:.4g})")
         if p["refresh"]:  # read as detection will: with the marked mesh's own operator
             op = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
@@ -289,9 +327,10 @@ class SpoaRobust(SPOA):
             "strength": strength,
             "snr_target_db": None if target is None else float(target),
             "moved_vertices_planned": int(side.size),
+            "refresh_corrections": corrections,
         }
         report = make_report(
-            self, mesh, marked, iterations=1 + p["refresh"], ratio=float(np.nanmean(per_interval)),
+            self, mesh, marked, iterations=1 + corrections, ratio=float(np.nanmean(per_interval)),
             converged=True, centre=frame.centre, details=details,
         )
         return marked, report
