@@ -18,7 +18,8 @@ value on the original (spread ×0.92) for a smoothing length of one edge, 0.995 
 
 The price (README, "Beyond the paper"): the cotangent weights and areas move with the
 vertices that embedding moves, so a marked mesh read with its own operator is not quite the
-mesh that was embedded (on the Dino at ``scale`` 0.004, ``D_w`` 0.23 against 0.03–0.15).
+mesh that was embedded (on the Dino at ``scale`` 0.004, ``D_w`` 0.23 against 0.03–0.15);
+``spoa-robust``'s ``refresh`` corrects for it where the SNR target leaves room.
 
 ``H`` is linear in ``r`` (the factorised ``M + τL`` is built once per mesh), satisfies
 eq 6 (``L`` is scale-free, ``M`` and ``τ`` scale alike) and is rotation invariant, but

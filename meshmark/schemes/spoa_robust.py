@@ -26,6 +26,10 @@ decimation (README, "Beyond the paper"):
   ``t_deg=0.5, eps_deg=0.5`` as well (``configs/robust-heat-t05.yaml``) it meets Table 2 from 0
   to 50 % on the Bunny, the Dino and the Horse against both kinds of wrong key; at 70 %
   wrong-marked keys give 1.7e-5 / 0.018 / 0.040.  Not the default (no 1,000-key run yet).
+  Its cotangent weights and areas move with the embedded vertices, so a marked mesh reads
+  itself with other weights than the embedding used (on the Foot, ``D_w`` 0.19–0.22 where the
+  embedding reached 0.06–0.08); ``refresh=3`` corrects the sides against the marked mesh's
+  own operator within the SNR target (``configs/ablation-heat-refresh.yaml``).
 
 * ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
   cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
