@@ -247,12 +247,6 @@ class SpoaRobust(SPOA):
         return full, side, r, d[side], frame
 
     @staticmethod
-    def _heights(op, V: np.ndarray, frame) -> np.ndarray:
-        """``H`` of the mesh ``V`` in ``frame``."""
-        r, _ = frame.polar(V)
-        return op.with_radii(V - frame.centre if op.uses_points else None, r)
-
-    @staticmethod
     def _side_solve(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarray:
         """``Δr`` on ``side`` that changes the side's ``d_r`` by ``change``, neighbours' moves
         included: ``(I − W)_SS Δr = change``."""
