@@ -25,7 +25,9 @@ decimation (README, "Beyond the paper"):
   against wrong-marked keys (6.3e-8 against 1e-9), and it is worse on the Foot.  With
   ``t_deg=0.5, eps_deg=0.5`` as well (``configs/robust-heat-t05.yaml``) it meets Table 2 from 0
   to 50 % on the Bunny, the Dino and the Horse against both kinds of wrong key; at 70 %
-  wrong-marked keys give 1.7e-5 / 0.018 / 0.040.  Not the default (no 1,000-key run yet).
+  wrong-marked keys give 1.7e-5 / 0.018 / 0.040.  With 1,000 + 1,000 keys
+  (``configs/robust-heat-protocol.yaml``) the same holds, 70 % at 1.4e-5 / 0.013 / 0.050, and
+  it fails on the Foot from 0 %; so it is not the default.
   Its cotangent weights and areas move with the embedded vertices, so a marked mesh reads
   itself with other weights than the embedding used (on the Foot, ``D_w`` 0.19–0.22 where the
   embedding reached 0.06–0.08); ``refresh=3`` corrects the sides against the marked mesh's
