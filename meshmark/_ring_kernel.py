@@ -58,7 +58,6 @@ def ring_one(faces, n):
         rowptr[i + 1] = out
     # the adjacency is symmetric, so its transpose is itself; built row after row, the
     # transpose has every row in ascending order (a counting sort, no comparisons)
-    indptr = rowptr
     fill = rowptr[:-1].copy()
     indices = np.empty(out, np.int32)
     for i in range(n):
@@ -70,12 +69,12 @@ def ring_one(faces, n):
     v = np.empty(out // 2, np.int64)
     e = 0
     for i in range(n):
-        for q in range(indptr[i], indptr[i + 1]):
+        for q in range(rowptr[i], rowptr[i + 1]):
             if indices[q] > i:
                 u[e] = i
                 v[e] = indices[q]
                 e += 1
-    return indptr, indices, u, v
+    return rowptr, indices, u, v
 
 
 @njit(cache=True)

@@ -82,9 +82,17 @@ DEFAULTS = {
 }
 
 
-def _solve_side(op, side: np.ndarray, rhs: np.ndarray, n: int, name: str) -> np.ndarray:
-    """Solve ``(I − S)_SS x = rhs`` by GMRES, where ``op.apply_linear`` applies ``S``."""
-    from scipy.sparse.linalg import LinearOperator, gmres
+def _solve_side(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarray:
+    """``Δr`` on ``side`` that changes the side's ``d_r`` by ``change``, neighbours' moves
+    included: ``(I − W)_SS Δr = change`` (a sparse solve; by GMRES with ``op.apply_linear``
+    for an operator without a sparse ``W``, such as ``heat``)."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import LinearOperator, gmres, spsolve
+
+    if op.radial_weights_t is not None:
+        W = op.radial_weights_t.T.tocsr()
+        return spsolve((sp.identity(side.size, format="csr") - W[side][:, side]).tocsc(), change)
+    n = op.valid.size
 
     def matvec(x: np.ndarray) -> np.ndarray:
         full = np.zeros(n)
@@ -92,7 +100,7 @@ def _solve_side(op, side: np.ndarray, rhs: np.ndarray, n: int, name: str) -> np.
         return x - op.apply_linear(full)[side]
 
     system = LinearOperator((side.size, side.size), matvec=matvec, dtype=np.float64)
-    solution, info = gmres(system, rhs, rtol=1e-10, atol=0.0, restart=60, maxiter=50)
+    solution, info = gmres(system, change, rtol=1e-10, atol=0.0, restart=60, maxiter=50)
     if info != 0:
         raise InsufficientVerticesError(
             f"{name}: the scale embedding's solve did not converge with operator {op.name!r} "
@@ -245,22 +253,8 @@ class SpoaRobust(SPOA):
         side = np.flatnonzero(inside & (w[np.where(inside, member, 0)] * d > 0))  # the labelled side
         if side.size == 0:
             raise InsufficientVerticesError(f"{name}: no vertex lies in a labelled SPOA interval")
-        full = self._side_solve(op, side, -d[side], name) if solve else None
+        full = _solve_side(op, side, -d[side], name) if solve else None
         return full, side, r, d[side], frame
-
-    @staticmethod
-    def _side_solve(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarray:
-        """``Δr`` on ``side`` that changes the side's ``d_r`` by ``change``, neighbours' moves
-        included: ``(I − W)_SS Δr = change``."""
-        import scipy.sparse as sp
-        from scipy.sparse.linalg import spsolve
-
-        if op.radial_weights_t is not None:
-            W = op.radial_weights_t.T.tocsr()
-            system = (sp.identity(side.size, format="csr") - W[side][:, side]).tocsc()
-            return spsolve(system, change)
-        # H = S r with S dense (heat): the same system, solved with S applied as an operator
-        return _solve_side(op, side, change, op.valid.size, name)
 
     def _refreshed(self, mesh: Mesh, V: np.ndarray, starts: np.ndarray, w: np.ndarray,
                    goal: np.ndarray, strength: float, signal: float,
@@ -276,7 +270,7 @@ class SpoaRobust(SPOA):
             _, side, r, d, frame = self._flattening(V, mesh.faces, own, starts, w, mesh.name, solve=False)
             wanted = np.where(np.isnan(goal[side]), (1.0 - strength) * d, goal[side])
             new = V.copy()
-            radial_move(new, side, r[side] + self._side_solve(own, side, wanted - d, mesh.name),
+            radial_move(new, side, r[side] + _solve_side(own, side, wanted - d, mesh.name),
                         frame.centre, frame)
             if target is None:
                 V = new
