@@ -151,12 +151,14 @@ class SpoaRobust(SPOA):
         rather than from a count beyond a threshold.  ``DetectionResult.ratio`` then holds
         this statistic.
     refresh : int, 0..10
-        ``"scale"`` only (beyond the paper): after flattening the labelled sides against the
-        original's operator, flatten them again against the operator of the mesh so marked,
-        this many times, then scale the whole displacement to ``snr_db`` (or by
-        ``strength``).  For operators whose weights move with the vertices (``heat``: its
-        cotangent weights and areas), which a marked mesh otherwise reads with other weights
-        than the embedding used; 0 (default) for the ring-1 mean, whose weights are counts.
+        ``"scale"`` only (beyond the paper): after shrinking the labelled sides against the
+        original's operator, correct them up to this many times against the operator and
+        frame of the mesh so marked, towards the same goal (``(1 − strength)·d_r`` of the
+        original), stopping where the ``snr_db`` target is spent (the last correction in
+        part; the report counts the corrections made).  For operators whose weights move
+        with the vertices (``heat``: its cotangent weights and areas), which a marked mesh
+        otherwise reads with other weights than the embedding used; 0 (default) for the
+        ring-1 mean, whose weights are counts.
     **params
         Every other :class:`~meshmark.schemes.spoa.SPOA` parameter.
 
