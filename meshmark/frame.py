@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError, DegenerateFrameError
+from .rows import norms, offsets
 
 FRAME_KINDS = ("vertex", "area", "volume")
 
@@ -55,11 +56,11 @@ class Frame:
 
     def polar(self, vertices: np.ndarray, flip: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """``(r, θ)`` of :meth:`spherical` without the azimuth (SPOA needs no φ)."""
-        d = np.asarray(vertices, dtype=np.float64) - self.centre
+        d = offsets(np.asarray(vertices, dtype=np.float64), self.centre)
         z = d @ self.axes[0]
         if flip:
             z = -z
-        r = np.sqrt(np.einsum("ij,ij->i", d, d))
+        r = norms(d)
         with np.errstate(invalid="ignore", divide="ignore"):
             theta = np.arccos(np.clip(z / r, -1.0, 1.0))  # eq 2
         theta[r == 0] = np.nan
@@ -71,10 +72,10 @@ class Frame:
         ``flip=True`` reads the principal axis as −z (the second detection pass of
         Sec. 2.5); it maps θ to π − θ.  A vertex at the centre gets θ = NaN.
         """
-        d = np.asarray(vertices, dtype=np.float64) - self.centre
+        d = offsets(np.asarray(vertices, dtype=np.float64), self.centre)
         local = d @ self.axes.T  # columns: along axis 0 (z), axis 1 (x), axis 2 (y)
         z = -local[:, 0] if flip else local[:, 0]
-        r = np.sqrt(np.einsum("ij,ij->i", d, d))
+        r = norms(d)
         with np.errstate(invalid="ignore", divide="ignore"):
             theta = np.arccos(np.clip(z / r, -1.0, 1.0))  # eq 2
         theta[r == 0] = np.nan
@@ -94,7 +95,7 @@ def _moments(vertices: np.ndarray, faces: np.ndarray, kind: str, name: str):
     """Centre and covariance for a frame kind (computed about a shift for accuracy)."""
     n = vertices.shape[0]
     shift = np.ones(n) @ vertices / n  # BLAS; much faster than mean(axis=0)
-    V = vertices - shift
+    V = offsets(vertices, shift)
     if kind == "vertex":
         centre = np.ones(n) @ V / n  # eq 1 (about the shift, for accuracy)
         # V is centred to rounding already, so no second centred copy is needed

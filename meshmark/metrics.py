@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import InvalidMeshError
+from .rows import norms, offsets
 
 
 def _pair(original, modified, what: str = "distortion"):
@@ -54,7 +55,7 @@ def _noise(step: np.ndarray) -> float:
 
 
 def _centred_signal(a: np.ndarray) -> float:
-    c = a - np.ones(a.shape[0]) @ a / a.shape[0]  # BLAS: mean(axis=0) is ~20x slower on (n, 3)
+    c = offsets(a, np.ones(a.shape[0]) @ a / a.shape[0])  # BLAS: mean(axis=0) is ~20x slower on (n, 3)
     return float(np.sum(c * c))
 
 
@@ -86,7 +87,7 @@ def displacement(original, modified) -> dict[str, float]:
 
 
 def _displacement(a: np.ndarray, step: np.ndarray) -> dict[str, float]:
-    d = np.sqrt(np.einsum("ij,ij->i", step, step))
+    d = norms(step)
     diag = bbox_diagonal(a)
     return {
         "rms": float(np.sqrt(np.mean(d * d)) / diag),

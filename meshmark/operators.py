@@ -36,6 +36,7 @@ from . import compiled
 from .errors import ConfigError
 from .neighbourhood import degrees, unique_edges, vertex_adjacency
 from .registry import class_registrar
+from .rows import norms
 
 _OPERATORS: dict[str, type[NeighbourhoodOperator]] = {}
 
@@ -134,7 +135,7 @@ class NeighbourhoodOperator(ABC):
 
 
 def _radii(points: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.einsum("ij,ij->i", points, points))
+    return norms(points)
 
 
 @register_operator("mean")

@@ -10,6 +10,7 @@ from ..frame import Frame, canonical_frame
 from ..mesh import Mesh
 from ..metrics import distortion
 from ..operators import build_operator
+from ..rows import norms
 from .base import EmbedReport
 
 
@@ -30,10 +31,10 @@ def radial_move(
     """
     v = vertices[index]
     ray = v - anchor
-    ray_len = np.sqrt(np.einsum("ij,ij->i", ray, ray))
+    ray_len = norms(ray)
     unit = ray / ray_len[:, None]
     rel = v - frame.centre
-    r_now = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+    r_now = norms(rel)
     cosine = np.einsum("ij,ij->i", unit, rel) / r_now
     step = (new_radius - r_now) / cosine
     vertices[index] = anchor + unit * (ray_len + step)[:, None]
