@@ -36,6 +36,7 @@ from ..errors import ConfigError, InsufficientVerticesError
 from ..frame import FRAME_KINDS
 from ..keys import Key, key_streams
 from ..mesh import Mesh
+from ..rows import norms
 from .base import EmbedReport, Scheme, register_scheme
 from .common import cached_operator, make_report, radial_move, scheme_frame
 
@@ -258,25 +259,40 @@ class _CutState:
     linear: bool
 
 
+#: the cut passes scan only members whose value exceeds this fraction of their interval's
+#: limit ``margin·b·σ`` as it was when the candidates were listed (list again when a limit falls
+#: below it): the tail is then the same, and a pass no longer reads every member
+CANDIDATE_FRACTION = 0.75
+
+
 def _cut_passes(s: _CutState, op, max_passes: int):
     """G1/G2 (eq 19–20) re-applied with ``H`` and σ recomputed until no member is in its tail
     or ``max_passes`` ran.  Returns ``(passes, moved per pass, s_l, s_r)`` (σ of the last pass)."""
     is_member = s.position >= 0
     n = s.V.shape[0]
     history: list[int] = []
+    left = s.w > 0
+    floor = None
     for _ in range(max_passes):
         s_l, s_r = s.sums.sigmas()
-        thr = s.b * np.where(s.w > 0, s_l, s_r)  # per interval
-        # every member, contiguous: cheaper than gathering the members that may have changed
-        tail = np.flatnonzero(s.value > (thr if s.margin == 1 else s.margin * thr)[s.j])
+        thr = s.b * np.where(left, s_l, s_r)  # per interval
+        limit = thr if s.margin == 1 else s.margin * thr
+        if floor is None or np.any(limit < floor):
+            # a member below its floor can reach its tail only if its d changes: those are
+            # checked again below; NaN limits (no tail) list the whole interval
+            floor = np.where(np.isnan(limit), -np.inf, CANDIDATE_FRACTION * limit)
+            candidates = np.flatnonzero(s.value > floor[s.j])
+            listed = np.zeros(s.value.size, dtype=bool)
+            listed[candidates] = True
+        tail = candidates[s.value[candidates] > limit[s.j[candidates]]]
+        tail.sort()  # member order, as a scan of every member gives it
         move = s.idx[tail]
         history.append(int(move.size))
         if move.size == 0:
             break
         target = s.H[move] + s.wj[tail] * s.deposit * thr[s.j[tail]]  # land inside (0, bσ)
         radial_move(s.V, move, target, s.anchor, s.frame)
-        moved = s.V[move] - s.frame.centre
-        r_new = np.sqrt(np.einsum("ij,ij->i", moved, moved))
+        r_new = norms(s.V[move] - s.frame.centre)
         delta = r_new - s.r[move]
         s.r[move] = r_new
         s.H, touched = op.update(s.H, None if s.linear else s.V - s.frame.centre, move, delta)
@@ -292,7 +308,11 @@ def _cut_passes(s: _CutState, op, max_passes: int):
         new = s.r[changed] - s.H[changed]  # eq 16
         s.sums.replace(s.j[where], s.d[where], new, None if s.weights is None else s.weights[where])
         s.d[where] = new
-        s.value[where] = new * s.wj[where]
+        s.value[where] = value = new * s.wj[where]
+        rising = where[(value > floor[s.j[where]]) & ~listed[where]]
+        if rising.size:
+            listed[rising] = True
+            candidates = np.concatenate((candidates, rising))
     return len(history), history, s_l, s_r
 
 
@@ -612,30 +632,39 @@ class SPOA(Scheme):
         passes = 0
         # Outer rounds: the frame and the interval membership of the mesh being marked.
         # Inner passes: G1/G2 re-applied with H and σ recomputed, membership frozen.
-        while passes < p["max_iterations"] and not converged:
+        while passes < p["max_iterations"]:
             r, theta, H, vertex_weights, valid, member = self._members(V, F, frame, op, starts, w)
             idx = np.flatnonzero(member >= 0)
-            label = member[idx]
-            if starts.size < np.iinfo(np.int16).max:
-                label = label.astype(np.int16)  # numpy's stable sort of 16-bit ints is a radix sort
-            idx = idx[np.argsort(label, kind="stable")]  # members grouped by interval
-            position = np.full(V.shape[0], -1)
-            position[idx] = np.arange(idx.size)
             j = member[idx]
             wj = w[j]
             d = r[idx] - H[idx]  # eq 16
             value = d * wj  # > bσ exactly in the tail: G1 d_r > bσ_l, G2 d_r < −bσ_r
             member_weights = None if vertex_weights is None else vertex_weights[idx]
+            # per interval, members come in vertex order both here and grouped below, so the
+            # sums (and σ) are the same bits either way
             sums = _SideSums(j, d, starts.size, member_weights)
+            s_l, s_r = sums.sigmas()
+            limit = b * np.where(w > 0, s_l, s_r)
+            if not np.any(value > (limit if margin == 1 else margin * limit)[j]):
+                # clean on a fresh frame and membership: a pass that moves nothing
+                passes += 1
+                history.append(0)
+                converged = True
+                break
+            label = j.astype(np.int16) if starts.size < np.iinfo(np.int16).max else j
+            order = np.argsort(label, kind="stable")  # 16-bit ints: numpy's radix sort
+            idx, j, wj, d, value = idx[order], j[order], wj[order], d[order], value[order]
+            if member_weights is not None:
+                member_weights = member_weights[order]
+            position = np.full(V.shape[0], -1)
+            position[idx] = np.arange(idx.size)
             state = _CutState(V, anchor, frame, r, H, idx, position, j, wj, d, value, sums,
                               member_weights, w, b, deposit, margin, linear)
             n_run, moved, s_l, s_r = run(state, op, p["max_iterations"] - passes)
             passes += n_run
             history.extend(moved)
-            converged = n_run == 1 and moved[0] == 0  # clean on a fresh frame and membership
             H = state.H
-            if not converged:
-                frame = self._frame(V, F, mesh.name)
+            frame = self._frame(V, F, mesh.name)
         if not converged:  # the passes ran out: read the marked mesh in its own frame, as detection does
             r, theta, H, vertex_weights, valid, member = self._members(V, F, frame, op, starts, w)
             inside = np.flatnonzero(member >= 0)
