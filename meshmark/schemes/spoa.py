@@ -737,11 +737,14 @@ class SPOA(Scheme):
         """
         n_cells = int(math.pi / self.t) + 2
         edges = np.arange(n_cells + 1) * self.t
-        table = np.searchsorted(starts, edges, side="right") - 1
+        kind = np.int32 if starts.size < np.iinfo(np.int32).max else np.int64  # 32 bits: less to move
+        table = (np.searchsorted(starts, edges, side="right") - 1).astype(kind)
         padded = np.append(starts, np.inf)
-        cell = np.minimum((theta / self.t).astype(np.int64), n_cells)
+        cell = (theta / self.t).astype(kind)
+        np.minimum(cell, n_cells, out=cell)
         j = table[cell]
-        return j + (padded[j + 1] <= theta)
+        j += padded[j + 1] <= theta
+        return j
 
     def _membership(self, theta, d, valid, starts, w):
         """Interval index of each vertex: −1 outside labelled, usable intervals."""
@@ -757,4 +760,4 @@ class SPOA(Scheme):
         per_slot = np.bincount(slot, minlength=3 * L + 1)[: 3 * L].reshape(L, 3)
         n_neg, n_pos = per_slot[:, 0], per_slot[:, 2]
         usable = self._usable(per_slot.sum(axis=1), n_neg, n_pos, w)
-        return np.where(inside & usable[jj], jj, -1)
+        return np.where(inside & usable[jj], jj, -1).astype(np.int64, copy=False)
