@@ -48,6 +48,22 @@ def median_time(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+def machine_reference(repeat: int = 7) -> float:
+    """Median time of a fixed numpy workload (elementwise passes, gathers and sorts over arrays of
+    a Bunny embed's size): this VM's speed drifts by tens of percent between sessions, so a run's
+    times are best compared with another's through this number."""
+    rng = np.random.default_rng(0)
+    values = rng.random(3 * 34_834)
+    index = rng.integers(0, values.size, 34_834)
+
+    def work(_):
+        for _ in range(40):
+            shifted = values * 1.0001 + 0.5
+            np.sort(shifted[index])
+
+    return median_time(work, repeat)
+
+
 FRESH = """
 import sys, time, numpy as np
 from meshmark.mesh import Mesh
@@ -79,6 +95,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="skip the large mesh")
     args = parser.parse_args()
+    reference = machine_reference()
+    print(f"machine reference: {reference * 1e3:.1f} ms (a fixed numpy workload; compare runs by it)")
     bunny = meshmark.data.load("bunny")
     meshes = [bunny] if args.quick else [bunny, subdivided(bunny, 2)]
     rows = []
