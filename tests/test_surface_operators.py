@@ -413,3 +413,37 @@ def test_refresh_spends_no_more_than_the_snr_target(small_bunny):
     assert report.details["strength"] == 1.0  # the first flattening fits the target
     assert 1 <= report.details["refresh_corrections"] <= 3
     assert report.snr_db == pytest.approx(target, abs=1e-6)  # the last correction was cut to the budget
+
+
+def test_max_strength_spends_the_whole_snr_target(small_bunny):
+    key = "max-strength-key-01"
+    options = {"operator": "heat", "operator_params": {"scale": 0.004}}
+    _, flat = get_scheme("spoa-robust", strength=1.0, **options).embed(small_bunny, key)
+    target = flat.snr_db - 2.0  # more than flattening costs
+    _, capped = get_scheme("spoa-robust", snr_db=target, **options).embed(small_bunny, key)
+    assert capped.details["strength"] == 1.0 and capped.snr_db == pytest.approx(flat.snr_db)
+    scheme = get_scheme("spoa-robust", snr_db=target, max_strength=3.0, **options)
+    marked, report = scheme.embed(small_bunny, key)
+    # displacement is linear in the strength: 2 dB more is a factor 10^(2/20)
+    assert report.details["strength"] == pytest.approx(10 ** (2.0 / 20), rel=1e-9)
+    assert report.snr_db == pytest.approx(target, abs=1e-6)
+    # pushed past 0: the planned side vertices now read d_r of the other sign
+    op = scheme._operator(small_bunny)
+    _, side, _, d_before, _ = scheme._flattening(small_bunny.vertices, small_bunny.faces, op,
+                                                 *scheme.intervals(key), "bunny-small", solve=False)
+    frame = scheme._frame(marked.vertices, marked.faces, "marked")
+    r_after, _ = frame.polar(marked.vertices)
+    d_after = r_after - op.with_radii(None, r_after)
+    assert np.mean(np.sign(d_after[side]) == -np.sign(d_before)) > 0.9
+
+
+@pytest.mark.parametrize("params, message", [
+    ({"max_strength": 0.5}, "max_strength must be a number in"),
+    ({"max_strength": 5}, "max_strength must be a number in"),
+    ({"max_strength": "2"}, "max_strength must be a number in"),
+    ({"max_strength": 2.0, "embedding": "cut"}, "max_strength applies only"),
+    ({"strength": 1.5}, r"strength must be in \(0, max_strength\]"),
+])
+def test_max_strength_is_checked(params, message):
+    with pytest.raises(ConfigError, match=message):
+        get_scheme("spoa-robust", **params)

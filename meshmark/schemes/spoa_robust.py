@@ -131,13 +131,20 @@ class SpoaRobust(SPOA):
         As in :class:`~meshmark.schemes.spoa.SPOA`.  Defaults: ``t_deg = 0.7``, ``b = 0.3``
         with ``"scale"`` (measured best, README "Beyond the paper"; with scaling ``b`` is only
         the detection threshold), the paper's 1.4 and 0.6 with ``"cut"``.
-    strength : float in (0, 1]
+    strength : float in (0, max_strength]
         ``"scale"`` only: the share of each ``d_r`` removed (1 flattens the side); used when
         ``snr_db`` is None, and then the default for ``snr_db`` (if ``strength`` is given).
+    max_strength : float in [1, 4]
+        ``"scale"`` only: the largest strength allowed, also where ``snr_db`` would ask for
+        more.  1 (default): a side is at most flattened, and a mesh whose flattening costs less
+        than the target keeps the rest of its budget.  Above 1 (beyond the paper and the first
+        version of this scheme): the side is pushed past 0 to ``(1 − strength)·d_r`` of the
+        other sign, a margin that a reading with other weights or a decimated mesh must
+        cross before the vertex counts in the tail again.
     snr_db : float, "spoa" or None
         ``"scale"`` only: choose ``strength`` so that the watermark's SNR (eq 30) is this
         (displacement is linear in ``strength``, so this is exact; strength is capped at
-        1).  ``"spoa"`` (the default unless ``strength`` is given): the SNR that the paper's
+        ``max_strength``).  ``"spoa"`` (the default unless ``strength`` is given): the SNR that the paper's
         ``spoa`` with its defaults (t = 1.4°, b = 0.6, ring-1 mean, vertex frame, tail cut)
         reaches on this mesh with this key, so that the distortion is matched by
         construction (one extra embedding).  None: use ``strength``.
@@ -183,6 +190,7 @@ class SpoaRobust(SPOA):
         snr_db: float | str | None = _UNSET,
         statistic: str = "tail",
         refresh: int = 0,
+        max_strength: float = 1.0,
         **params,
     ) -> None:
         if statistic not in STATISTICS:
@@ -198,13 +206,20 @@ class SpoaRobust(SPOA):
         if snr_db is _UNSET:
             snr_db = None if strength is not _UNSET else defaults["snr_db"]
         strength = 0.75 if strength is _UNSET else strength
-        if not 0 < strength <= 1:
-            raise ConfigError(f"spoa-robust: strength must be in (0, 1], got {strength!r}")
+        numeric_cap = isinstance(max_strength, (int, float)) and not isinstance(max_strength, bool)
+        if not (numeric_cap and 1 <= max_strength <= 4):
+            raise ConfigError(f"spoa-robust: max_strength must be a number in [1, 4], got {max_strength!r}")
+        if not 0 < strength <= max_strength:
+            raise ConfigError(
+                f"spoa-robust: strength must be in (0, max_strength] = (0, {max_strength:g}], got {strength!r}"
+            )
         numeric = isinstance(snr_db, (int, float)) and not isinstance(snr_db, bool)
         if snr_db is not None and snr_db != "spoa" and not (numeric and math.isfinite(snr_db)):
             raise ConfigError(f"spoa-robust: snr_db must be a finite number of dB or 'spoa', got {snr_db!r}")
         if not isinstance(refresh, (int, np.integer)) or isinstance(refresh, bool) or not 0 <= refresh <= 10:
             raise ConfigError(f"spoa-robust: refresh must be an integer in 0..10, got {refresh!r}")
+        if embedding == "cut" and max_strength != 1:
+            raise ConfigError("spoa-robust: max_strength applies only to embedding='scale'")
         if embedding == "cut" and refresh:
             raise ConfigError("spoa-robust: refresh applies only to embedding='scale'")
         if embedding == "cut" and snr_db is not None:
@@ -215,6 +230,7 @@ class SpoaRobust(SPOA):
             snr_db=snr_db if snr_db in (None, "spoa") else float(snr_db),
             statistic=statistic,
             refresh=int(refresh),
+            max_strength=float(max_strength),
         )
         self.higher_is_marked = statistic == "spread"
 
@@ -307,7 +323,7 @@ class SpoaRobust(SPOA):
         target = self._faithful_snr(mesh, key) if p["snr_db"] == "spoa" else p["snr_db"]
         signal = float(np.sum(mesh.vertices * mesh.vertices))
         if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
-            strength = min(1.0, math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10))))
+            strength = min(p["max_strength"], math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10))))
         radial_move(V, side, r[side] + strength * full, frame.centre, frame)
         corrections = 0
         if p["refresh"]:
