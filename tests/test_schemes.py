@@ -179,7 +179,8 @@ def test_spoa_robust_is_a_separate_named_option():
     assert {k: robust.params[k] for k in ("embedding", "snr_db", "t_deg", "b")} == {
         "embedding": "scale", "snr_db": "spoa", "t_deg": 0.7, "b": 0.3}
     # with the cut and the vertex frame it is the paper's spoa, parameter for parameter
-    extra = {"embedding": "cut", "strength": 0.75, "snr_db": None, "statistic": "tail", "refresh": 0, "max_strength": 1.0}
+    extra = {"embedding": "cut", "strength": 0.75, "snr_db": None, "statistic": "tail", "refresh": 0,
+             "max_strength": 1.0}
     cut = get_scheme("spoa-robust", frame="vertex", embedding="cut")
     assert cut.params == {**get_scheme("spoa").params, **extra}
     # a strength without an SNR target means that strength

@@ -211,7 +211,8 @@ class SpoaRobust(SPOA):
             raise ConfigError(f"spoa-robust: max_strength must be a number in [1, 4], got {max_strength!r}")
         if not 0 < strength <= max_strength:
             raise ConfigError(
-                f"spoa-robust: strength must be in (0, max_strength] = (0, {max_strength:g}], got {strength!r}"
+                f"spoa-robust: strength must be in (0, max_strength] = (0, {max_strength:g}], "
+                f"got {strength!r}"
             )
         numeric = isinstance(snr_db, (int, float)) and not isinstance(snr_db, bool)
         if snr_db is not None and snr_db != "spoa" and not (numeric and math.isfinite(snr_db)):
@@ -323,7 +324,8 @@ class SpoaRobust(SPOA):
         target = self._faithful_snr(mesh, key) if p["snr_db"] == "spoa" else p["snr_db"]
         signal = float(np.sum(mesh.vertices * mesh.vertices))
         if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
-            strength = min(p["max_strength"], math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10))))
+            needed = math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10)))
+            strength = min(p["max_strength"], needed)
         radial_move(V, side, r[side] + strength * full, frame.centre, frame)
         corrections = 0
         if p["refresh"]:
