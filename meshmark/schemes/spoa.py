@@ -259,6 +259,13 @@ class _CutState:
     linear: bool
 
 
+def _tail_limits(s_l: np.ndarray, s_r: np.ndarray, w: np.ndarray, b: float, margin: float):
+    """Per interval: ``b·σ`` of the side that bounds the tail (eq 19–20: σ_l for ``w = +1``,
+    σ_r for ``w = −1``) and the limit that embedding clears, ``margin·b·σ``."""
+    thr = b * np.where(w > 0, s_l, s_r)
+    return thr, (thr if margin == 1 else margin * thr)
+
+
 #: the cut passes scan only members whose value exceeds this fraction of their interval's
 #: limit ``margin·b·σ`` as it was when the candidates were listed (list again when a limit falls
 #: below it): the tail is then the same, and a pass no longer reads every member
@@ -271,12 +278,10 @@ def _cut_passes(s: _CutState, op, max_passes: int):
     is_member = s.position >= 0
     n = s.V.shape[0]
     history: list[int] = []
-    left = s.w > 0
     floor = None
     for _ in range(max_passes):
         s_l, s_r = s.sums.sigmas()
-        thr = s.b * np.where(left, s_l, s_r)  # per interval
-        limit = thr if s.margin == 1 else s.margin * thr
+        thr, limit = _tail_limits(s_l, s_r, s.w, s.b, s.margin)
         if floor is None or np.any(limit < floor):
             # a member below its floor can reach its tail only if its d changes: those are
             # checked again below; NaN limits (no tail) list the whole interval
@@ -644,8 +649,8 @@ class SPOA(Scheme):
             # sums (and σ) are the same bits either way
             sums = _SideSums(j, d, starts.size, member_weights)
             s_l, s_r = sums.sigmas()
-            limit = b * np.where(w > 0, s_l, s_r)
-            if not np.any(value > (limit if margin == 1 else margin * limit)[j]):
+            _, limit = _tail_limits(s_l, s_r, w, b, margin)
+            if not np.any(value > limit[j]):
                 # clean on a fresh frame and membership: a pass that moves nothing
                 passes += 1
                 history.append(0)

@@ -82,6 +82,10 @@ DEFAULTS = {
 }
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _solve_side(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarray:
     """``Δr`` on ``side`` that changes the side's ``d_r`` by ``change``, neighbours' moves
     included: ``(I − W)_SS Δr = change`` (a sparse solve; by GMRES with ``op.apply_linear``
@@ -206,16 +210,14 @@ class SpoaRobust(SPOA):
         if snr_db is _UNSET:
             snr_db = None if strength is not _UNSET else defaults["snr_db"]
         strength = 0.75 if strength is _UNSET else strength
-        numeric_cap = isinstance(max_strength, (int, float)) and not isinstance(max_strength, bool)
-        if not (numeric_cap and 1 <= max_strength <= 4):
+        if not (_is_number(max_strength) and 1 <= max_strength <= 4):
             raise ConfigError(f"spoa-robust: max_strength must be a number in [1, 4], got {max_strength!r}")
         if not 0 < strength <= max_strength:
             raise ConfigError(
                 f"spoa-robust: strength must be in (0, max_strength] = (0, {max_strength:g}], "
                 f"got {strength!r}"
             )
-        numeric = isinstance(snr_db, (int, float)) and not isinstance(snr_db, bool)
-        if snr_db is not None and snr_db != "spoa" and not (numeric and math.isfinite(snr_db)):
+        if snr_db is not None and snr_db != "spoa" and not (_is_number(snr_db) and math.isfinite(snr_db)):
             raise ConfigError(f"spoa-robust: snr_db must be a finite number of dB or 'spoa', got {snr_db!r}")
         if not isinstance(refresh, (int, np.integer)) or isinstance(refresh, bool) or not 0 <= refresh <= 10:
             raise ConfigError(f"spoa-robust: refresh must be an integer in 0..10, got {refresh!r}")
