@@ -180,7 +180,7 @@ def test_spoa_robust_is_a_separate_named_option():
         "embedding": "scale", "snr_db": "spoa", "t_deg": 0.7, "b": 0.3}
     # with the cut and the vertex frame it is the paper's spoa, parameter for parameter
     extra = {"embedding": "cut", "strength": 0.75, "snr_db": None, "statistic": "tail", "refresh": 0,
-             "max_strength": 1.0}
+             "max_strength": 1.0, "hold": False}
     cut = get_scheme("spoa-robust", frame="vertex", embedding="cut")
     assert cut.params == {**get_scheme("spoa").params, **extra}
     # a strength without an SNR target means that strength

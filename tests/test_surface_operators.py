@@ -429,7 +429,7 @@ def test_max_strength_spends_the_whole_snr_target(small_bunny):
     assert report.snr_db == pytest.approx(target, abs=1e-6)
     # pushed past 0: the planned side vertices now read d_r of the other sign
     op = scheme._operator(small_bunny)
-    _, side, _, d_before, _ = scheme._flattening(small_bunny.vertices, small_bunny.faces, op,
+    _, _, side, _, d_before, _ = scheme._flattening(small_bunny.vertices, small_bunny.faces, op,
                                                  *scheme.intervals(key), "bunny-small", solve=False)
     frame = scheme._frame(marked.vertices, marked.faces, "marked")
     r_after, _ = frame.polar(marked.vertices)
@@ -445,5 +445,43 @@ def test_max_strength_spends_the_whole_snr_target(small_bunny):
     ({"strength": 1.5}, r"strength must be in \(0, max_strength\]"),
 ])
 def test_max_strength_is_checked(params, message):
+    with pytest.raises(ConfigError, match=message):
+        get_scheme("spoa-robust", **params)
+
+
+@pytest.mark.parametrize("operator, options", [("mean", {}), ("heat", {"scale": 0.004})])
+def test_hold_keeps_the_other_sides_d_r(small_bunny, operator, options):
+    key = "hold-key-01"
+    readings = {}
+    for hold in (False, True):
+        scheme = get_scheme("spoa-robust", operator=operator, operator_params=options, strength=1.5,
+                            max_strength=2.0, hold=hold)
+        marked, report = scheme.embed(small_bunny, key)
+        op = scheme._operator(small_bunny)
+        frame = scheme._frame(small_bunny.vertices, small_bunny.faces, "x")
+        r0, theta = frame.polar(small_bunny.vertices)
+        d0 = r0 - op.with_radii(None, r0)
+        r1, _ = frame.polar(marked.vertices)
+        d1 = r1 - op.with_radii(None, r1)
+        starts, w = scheme.intervals(key)
+        member = scheme._membership(theta, d0, op.valid, starts, w)
+        inside = member >= 0
+        labelled = inside & (w[np.where(inside, member, 0)] * d0 > 0)
+        other = inside & ~labelled
+        tolerance = {"rtol": 1e-6, "atol": 1e-9 * r0.max()}
+        np.testing.assert_allclose(d1[labelled], -0.5 * d0[labelled], **tolerance)  # past 0 in both
+        readings[hold] = (d0[other], d1[other], report.details["moved_vertices_planned"])
+    before, after, planned = readings[True]
+    np.testing.assert_allclose(after, before, rtol=1e-6, atol=1e-9 * np.abs(before).max())  # held
+    before, after, planned_free = readings[False]
+    assert np.max(np.abs(after - before)) > 1e-3 * np.abs(before).max()  # without hold they move
+    assert planned > planned_free
+
+
+@pytest.mark.parametrize("params, message", [
+    ({"hold": 1}, "hold must be true or false"),
+    ({"hold": True, "embedding": "cut"}, "hold applies only"),
+])
+def test_hold_is_checked(params, message):
     with pytest.raises(ConfigError, match=message):
         get_scheme("spoa-robust", **params)

@@ -145,6 +145,13 @@ class SpoaRobust(SPOA):
         version of this scheme): the side is pushed past 0 to ``(1 − strength)·d_r`` of the
         other sign, a margin that a reading with other weights or a decimated mesh must
         cross before the vertex counts in the tail again.
+    hold : bool
+        ``"scale"`` only (beyond the paper): solve for the other vertices of the labelled
+        intervals too, so that their ``d_r`` stays exactly as it was (neighbours' moves
+        included) while the labelled side shrinks; without it (default) the sides' moves lower
+        their neighbours' ``H`` and push some of them into the tail, more so the stronger the
+        shrink (``max_strength`` above 1).  Costs displacement, so at a fixed ``snr_db`` the
+        strength is lower.
     snr_db : float, "spoa" or None
         ``"scale"`` only: choose ``strength`` so that the watermark's SNR (eq 30) is this
         (displacement is linear in ``strength``, so this is exact; strength is capped at
@@ -195,6 +202,7 @@ class SpoaRobust(SPOA):
         statistic: str = "tail",
         refresh: int = 0,
         max_strength: float = 1.0,
+        hold: bool = False,
         **params,
     ) -> None:
         if statistic not in STATISTICS:
@@ -221,6 +229,10 @@ class SpoaRobust(SPOA):
             raise ConfigError(f"spoa-robust: snr_db must be a finite number of dB or 'spoa', got {snr_db!r}")
         if not isinstance(refresh, (int, np.integer)) or isinstance(refresh, bool) or not 0 <= refresh <= 10:
             raise ConfigError(f"spoa-robust: refresh must be an integer in 0..10, got {refresh!r}")
+        if not isinstance(hold, (bool, np.bool_)):
+            raise ConfigError(f"spoa-robust: hold must be true or false, got {hold!r}")
+        if embedding == "cut" and hold:
+            raise ConfigError("spoa-robust: hold applies only to embedding='scale'")
         if embedding == "cut" and max_strength != 1:
             raise ConfigError("spoa-robust: max_strength applies only to embedding='scale'")
         if embedding == "cut" and refresh:
@@ -234,6 +246,7 @@ class SpoaRobust(SPOA):
             statistic=statistic,
             refresh=int(refresh),
             max_strength=float(max_strength),
+            hold=bool(hold),
         )
         self.higher_is_marked = statistic == "spread"
 
@@ -263,19 +276,25 @@ class SpoaRobust(SPOA):
         return float(SPOA().embed(mesh, key)[1].snr_db)
 
     def _flattening(self, V: np.ndarray, F: np.ndarray, op, starts: np.ndarray, w: np.ndarray, name: str,
-                    solve: bool = True):
+                    solve: bool = True, hold: bool = False):
         """``Δr`` that makes ``d_r`` 0 on every labelled side (eq 16, neighbours' moves included;
-        None unless ``solve``), those side vertices, ``r``, the sides' ``d_r`` and the frame of
-        the mesh ``(V, F)`` read with ``op``."""
+        None unless ``solve``) and the vertices it moves; the side vertices, ``r``, the sides'
+        ``d_r`` and the frame of the mesh ``(V, F)`` read with ``op``.  ``hold``: the other
+        vertices of the labelled intervals move too, so that their ``d_r`` stays as it was."""
         frame = self._frame(V, F, name)
         r, _, H, _, _, member = self._members(V, F, frame, op, starts, w)
         d = r - H  # eq 16
         inside = member >= 0
-        side = np.flatnonzero(inside & (w[np.where(inside, member, 0)] * d > 0))  # the labelled side
+        labelled = w[np.where(inside, member, 0)] * d > 0
+        side = np.flatnonzero(inside & labelled)  # the labelled side
         if side.size == 0:
             raise InsufficientVerticesError(f"{name}: no vertex lies in a labelled SPOA interval")
-        full = _solve_side(op, side, -d[side], name) if solve else None
-        return full, side, r, d[side], frame
+        moved, change = side, -d[side]
+        if hold:
+            other = np.flatnonzero(inside & ~labelled)
+            moved, change = np.concatenate((side, other)), np.concatenate((change, np.zeros(other.size)))
+        full = _solve_side(op, moved, change, name) if solve else None
+        return full, moved, side, r, d[side], frame
 
     def _refreshed(self, mesh: Mesh, V: np.ndarray, starts: np.ndarray, w: np.ndarray,
                    goal: np.ndarray, strength: float, signal: float,
@@ -288,7 +307,7 @@ class SpoaRobust(SPOA):
         p = self._params
         for done in range(p["refresh"]):
             own = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
-            _, side, r, d, frame = self._flattening(V, mesh.faces, own, starts, w, mesh.name, solve=False)
+            _, _, side, r, d, frame = self._flattening(V, mesh.faces, own, starts, w, mesh.name, solve=False)
             wanted = np.where(np.isnan(goal[side]), (1.0 - strength) * d, goal[side])
             new = V.copy()
             radial_move(new, side, r[side] + _solve_side(own, side, wanted - d, mesh.name),
@@ -321,14 +340,15 @@ class SpoaRobust(SPOA):
             )
         starts, w = self.intervals(key)
         V = mesh.vertices.copy()
-        full, side, r, d_side, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w, mesh.name)
+        full, moved, side, r, d_side, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w,
+                                                               mesh.name, hold=p["hold"])
         strength = p["strength"]
         target = self._faithful_snr(mesh, key) if p["snr_db"] == "spoa" else p["snr_db"]
         signal = float(np.sum(mesh.vertices * mesh.vertices))
         if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
             needed = math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10)))
             strength = min(p["max_strength"], needed)
-        radial_move(V, side, r[side] + strength * full, frame.centre, frame)
+        radial_move(V, moved, r[moved] + strength * full, frame.centre, frame)
         corrections = 0
         if p["refresh"]:
             goal = np.full(V.shape[0], np.nan)
@@ -342,7 +362,7 @@ class SpoaRobust(SPOA):
             **self._interval_details(mesh, per_interval),
             "strength": strength,
             "snr_target_db": None if target is None else float(target),
-            "moved_vertices_planned": int(side.size),
+            "moved_vertices_planned": int(moved.size),
             "refresh_corrections": corrections,
         }
         report = make_report(
