@@ -357,19 +357,25 @@ def test_heat_detail_of_survivors_holds_under_decimation():
         assert low < correlation < high, (name, correlation)
 
 
+def _readings(scheme, mesh, marked, key):
+    """``d_r`` of the original and of the marked mesh, both in the original's frame and operator,
+    the original's interval membership and the key's labels."""
+    op = scheme._operator(mesh)
+    frame = scheme._frame(mesh.vertices, mesh.faces, "x")
+    r0, theta = frame.polar(mesh.vertices)
+    d0 = r0 - op.with_radii(None, r0)
+    r1, _ = frame.polar(marked.vertices)
+    d1 = r1 - op.with_radii(None, r1)
+    starts, w = scheme.intervals(key)
+    return d0, d1, r0, scheme._membership(theta, d0, op.valid, starts, w), w
+
+
 def test_heat_operator_checks_its_options_and_scale_embedding_uses_it(small_bunny):
     with pytest.raises(ConfigError, match="scale must be a number"):
         build_operator("heat", small_bunny.vertices, small_bunny.faces, scale=0)
     scheme = get_scheme("spoa-robust", operator="heat", strength=0.5)
     marked, report = scheme.embed(small_bunny, "heat-embedding-key")
-    op = scheme._operator(small_bunny)
-    frame = scheme._frame(small_bunny.vertices, small_bunny.faces, "x")
-    r0, theta = frame.polar(small_bunny.vertices)
-    d0 = r0 - op.with_radii(None, r0)
-    r1, _ = frame.polar(marked.vertices)
-    d1 = r1 - op.with_radii(None, r1)
-    starts, w = scheme.intervals("heat-embedding-key")
-    member = scheme._membership(theta, d0, op.valid, starts, w)
+    d0, d1, r0, member, w = _readings(scheme, small_bunny, marked, "heat-embedding-key")
     inside = member >= 0
     side = inside & (w[np.where(inside, member, 0)] * d0 > 0)
     np.testing.assert_allclose(d1[side], 0.5 * d0[side], rtol=1e-6, atol=1e-9 * r0.max())  # the solve holds
@@ -457,14 +463,7 @@ def test_hold_keeps_the_other_sides_d_r(small_bunny, operator, options):
         scheme = get_scheme("spoa-robust", operator=operator, operator_params=options, strength=1.5,
                             max_strength=2.0, hold=hold)
         marked, report = scheme.embed(small_bunny, key)
-        op = scheme._operator(small_bunny)
-        frame = scheme._frame(small_bunny.vertices, small_bunny.faces, "x")
-        r0, theta = frame.polar(small_bunny.vertices)
-        d0 = r0 - op.with_radii(None, r0)
-        r1, _ = frame.polar(marked.vertices)
-        d1 = r1 - op.with_radii(None, r1)
-        starts, w = scheme.intervals(key)
-        member = scheme._membership(theta, d0, op.valid, starts, w)
+        d0, d1, r0, member, w = _readings(scheme, small_bunny, marked, key)
         inside = member >= 0
         labelled = inside & (w[np.where(inside, member, 0)] * d0 > 0)
         other = inside & ~labelled
