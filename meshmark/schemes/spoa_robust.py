@@ -231,14 +231,11 @@ class SpoaRobust(SPOA):
             raise ConfigError(f"spoa-robust: refresh must be an integer in 0..10, got {refresh!r}")
         if not isinstance(hold, (bool, np.bool_)):
             raise ConfigError(f"spoa-robust: hold must be true or false, got {hold!r}")
-        if embedding == "cut" and hold:
-            raise ConfigError("spoa-robust: hold applies only to embedding='scale'")
-        if embedding == "cut" and max_strength != 1:
-            raise ConfigError("spoa-robust: max_strength applies only to embedding='scale'")
-        if embedding == "cut" and refresh:
-            raise ConfigError("spoa-robust: refresh applies only to embedding='scale'")
-        if embedding == "cut" and snr_db is not None:
-            raise ConfigError("spoa-robust: snr_db applies only to embedding='scale'")
+        scale_only = {"hold": hold, "max_strength": max_strength != 1, "refresh": bool(refresh),
+                      "snr_db": snr_db is not None}
+        for option, given in scale_only.items():
+            if embedding == "cut" and given:
+                raise ConfigError(f"spoa-robust: {option} applies only to embedding='scale'")
         self._params.update(
             embedding=embedding,
             strength=float(strength),
