@@ -484,3 +484,73 @@ def test_hold_keeps_the_other_sides_d_r(small_bunny, operator, options):
 def test_hold_is_checked(params, message):
     with pytest.raises(ConfigError, match=message):
         get_scheme("spoa-robust", **params)
+
+
+def _mesh_snr_scheme(**params):
+    return get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, snr_db="spoa-mesh",
+                      **params)
+
+
+@pytest.fixture
+def fresh_bunny(small_bunny, monkeypatch):
+    """The small Bunny as a new mesh object (the ``spoa-mesh`` calibration is kept per mesh), with
+    four reference keys instead of sixteen, to keep the tests short."""
+    from meshmark.schemes import spoa_robust
+
+    monkeypatch.setattr(spoa_robust, "MESH_SNR_KEYS", 4)
+    return Mesh(small_bunny.vertices, small_bunny.faces, "bunny-small")
+
+
+# the budget ends inside the strength (refresh 0, pushed past 0), or inside the corrections
+@pytest.mark.parametrize("refresh, top", [(0, 2.0), (2, 1.0)])
+def test_spoa_mesh_marks_every_key_alike_at_the_faithful_mean_snr(fresh_bunny, refresh, top):
+    scheme = _mesh_snr_scheme(refresh=refresh, max_strength=top)
+    references = [f"spoa-mesh-reference-{i}" for i in range(4)]
+    reports = [scheme.embed(fresh_bunny, key)[1] for key in references]
+    faithful = np.mean([get_scheme("spoa").embed(fresh_bunny, key)[1].snr_db for key in references])
+    amounts = {report.details["amount"] for report in reports}
+    assert len(amounts) == 1  # one amount of marking for every key
+    amount = amounts.pop()
+    assert (0 < amount < top) if not refresh else (top < amount < top + refresh)  # the budget is spent: the mean SNR is the faithful mean
+    assert np.mean([report.snr_db for report in reports]) == pytest.approx(faithful, abs=1e-6)
+    assert len({round(report.snr_db, 6) for report in reports}) == 4  # each key's own cost
+    for report in reports:
+        assert report.details["snr_target_db"] == pytest.approx(faithful, abs=1e-9)
+        assert report.details["strength"] == min(amount, top)
+        assert report.details["refresh_corrections"] == max(0, math.ceil(amount - top))
+    # a key outside the references gets the same marking, at its own SNR
+    _, other = scheme.embed(fresh_bunny, "another-key")
+    assert other.details["amount"] == amount and other.details["strength"] == min(amount, top)
+
+
+def test_spoa_mesh_keeps_the_budget_that_the_whole_marking_does_not_need(fresh_bunny):
+    # without max_strength the heat operator flattens a side for less than the faithful SNR
+    scheme = _mesh_snr_scheme()
+    _, report = scheme.embed(fresh_bunny, "spoa-mesh-key-01")
+    assert report.details["amount"] == 1.0 and report.details["strength"] == 1.0
+    _, per_key = get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}).embed(
+        fresh_bunny, "spoa-mesh-key-01")
+    assert per_key.details["strength"] == 1.0  # the per-key match is capped the same way
+    assert report.snr_db == pytest.approx(per_key.snr_db, abs=1e-9)
+
+
+def test_spoa_mesh_is_calibrated_once_per_mesh_and_setting(fresh_bunny, monkeypatch):
+    from meshmark.schemes.spoa_robust import SpoaRobust
+
+    calls = []
+    faithful = SpoaRobust._faithful_snr
+    monkeypatch.setattr(SpoaRobust, "_faithful_snr", lambda self, mesh, key: calls.append(key) or
+                        faithful(self, mesh, key))
+    _mesh_snr_scheme(refresh=1).embed(fresh_bunny, "k1")
+    assert len(calls) == 4
+    _mesh_snr_scheme(refresh=1).embed(fresh_bunny, "k2")  # a new scheme object, as a sweep's task makes
+    assert len(calls) == 4
+    _mesh_snr_scheme(refresh=2).embed(fresh_bunny, "k1")  # another setting
+    assert len(calls) == 8
+
+
+def test_spoa_mesh_is_checked():
+    with pytest.raises(ConfigError, match="snr_db applies only"):
+        get_scheme("spoa-robust", embedding="cut", snr_db="spoa-mesh")
+    with pytest.raises(ConfigError, match="'spoa' or 'spoa-mesh'"):
+        get_scheme("spoa-robust", snr_db="spoa-median")

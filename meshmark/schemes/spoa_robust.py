@@ -53,6 +53,7 @@ Every :class:`~meshmark.schemes.spoa.SPOA` parameter is accepted.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -72,6 +73,16 @@ EMBEDDINGS = ("scale", "cut")
 STATISTICS = ("tail", "spread")
 
 
+#: ``snr_db`` values that match the paper's ``spoa``: per key, or once per mesh
+SNR_MATCHES = ("spoa", "spoa-mesh")
+
+#: ``snr_db="spoa-mesh"``: reference keys whose mean faithful SNR sets one amount of marking per mesh
+MESH_SNR_KEYS = 32
+
+#: mesh -> {scheme parameters: (amount, target)}: a sweep makes a scheme per task but loads each
+#: mesh once per process, so the calibration is kept with the mesh
+_MESH_AMOUNTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
 #: what a parameter left out means depends on the embedding (see :class:`SpoaRobust`)
 _UNSET = object()
 
@@ -84,6 +95,24 @@ DEFAULTS = {
 
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _energy_along(before: np.ndarray, step: np.ndarray) -> tuple[float, float, float]:
+    """``(a, b, c)`` with ``|before + x·step|² = a x² + b x + c``: the displacement energy (eq 30's
+    denominator) a share ``x`` of a correction ``step`` reaches from the displacement ``before``."""
+    return float(np.sum(step * step)), 2.0 * float(np.sum(before * step)), float(np.sum(before * before))
+
+
+def _share_within(before: np.ndarray, step: np.ndarray, budget: float) -> tuple[bool, float]:
+    """Whether all of ``step`` fits the displacement budget (``|before + step|² ≤ budget``), and
+    else the largest share ``x`` in [0, 1] with ``|before + x·step|² = budget``."""
+    a, b, c = _energy_along(before, step)
+    if c + b + a <= budget:
+        return True, 1.0
+    share = 0.0
+    if c < budget:
+        share = (-b + math.sqrt(max(b * b - 4.0 * a * (c - budget), 0.0))) / (2.0 * a)
+    return False, min(max(share, 0.0), 1.0)
 
 
 def _solve_side(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarray:
@@ -152,13 +181,21 @@ class SpoaRobust(SPOA):
         their neighbours' ``H`` and push some of them into the tail, more so the stronger the
         shrink (``max_strength`` above 1).  Costs displacement, so at a fixed ``snr_db`` the
         strength is lower.
-    snr_db : float, "spoa" or None
+    snr_db : float, "spoa", "spoa-mesh" or None
         ``"scale"`` only: choose ``strength`` so that the watermark's SNR (eq 30) is this
         (displacement is linear in ``strength``, so this is exact; strength is capped at
         ``max_strength``).  ``"spoa"`` (the default unless ``strength`` is given): the SNR that the paper's
         ``spoa`` with its defaults (t = 1.4°, b = 0.6, ring-1 mean, vertex frame, tail cut)
         reaches on this mesh with this key, so that the distortion is matched by
-        construction (one extra embedding).  None: use ``strength``.
+        construction (one extra embedding).  ``"spoa-mesh"`` (beyond the paper): match the
+        faithful scheme's SNR on average over keys instead of key by key.  One amount of
+        marking is chosen per mesh: the strength up to ``max_strength``, then corrections
+        (``refresh``), the last in part.  It is the amount whose mean SNR (in dB) over
+        :data:`MESH_SNR_KEYS` reference keys equals the faithful scheme's mean SNR over the
+        same keys, computed once per mesh and setting.  Every key is then marked by the same
+        amount, at its own cost in SNR.  With ``"spoa"`` the share of the corrections that a
+        key's budget allows differs from key to key, and so does its detection ratio.
+        None: use ``strength``.
     statistic : {"tail", "spread"}
         What detection scores.  ``"tail"`` (default): the paper's ``D_w``, the mean tail
         share beyond ``b·σ`` (eq 26–27; lower = more marked).  ``"spread"`` (beyond the
@@ -225,8 +262,10 @@ class SpoaRobust(SPOA):
                 f"spoa-robust: strength must be in (0, max_strength] = (0, {max_strength:g}], "
                 f"got {strength!r}"
             )
-        if snr_db is not None and snr_db != "spoa" and not (_is_number(snr_db) and math.isfinite(snr_db)):
-            raise ConfigError(f"spoa-robust: snr_db must be a finite number of dB or 'spoa', got {snr_db!r}")
+        if snr_db not in (None, *SNR_MATCHES) and not (_is_number(snr_db) and math.isfinite(snr_db)):
+            raise ConfigError(
+                f"spoa-robust: snr_db must be a finite number of dB, 'spoa' or 'spoa-mesh', got {snr_db!r}"
+            )
         if not isinstance(refresh, (int, np.integer)) or isinstance(refresh, bool) or not 0 <= refresh <= 10:
             raise ConfigError(f"spoa-robust: refresh must be an integer in 0..10, got {refresh!r}")
         if not isinstance(hold, (bool, np.bool_)):
@@ -239,7 +278,7 @@ class SpoaRobust(SPOA):
         self._params.update(
             embedding=embedding,
             strength=float(strength),
-            snr_db=snr_db if snr_db in (None, "spoa") else float(snr_db),
+            snr_db=snr_db if snr_db in (None, *SNR_MATCHES) else float(snr_db),
             statistic=statistic,
             refresh=int(refresh),
             max_strength=float(max_strength),
@@ -293,49 +332,77 @@ class SpoaRobust(SPOA):
         full = _solve_side(op, moved, change, name) if solve else None
         return full, moved, side, r, d[side], frame
 
-    def _refreshed(self, mesh: Mesh, V: np.ndarray, starts: np.ndarray, w: np.ndarray,
-                   goal: np.ndarray, strength: float, signal: float,
-                   target: float | None) -> tuple[np.ndarray, int]:
-        """``V`` corrected ``refresh`` times as the marked mesh reads itself, with its own operator
-        and frame (heat's weights move with the vertices): each labelled side of that reading
-        towards ``goal`` (``(1 − strength)·d_r`` of the original, NaN where a vertex was not on
-        the side: then of its ``d_r`` now), within the SNR target: a correction that would
-        overspend it is applied only in part, and is the last; returns ``V`` and the corrections made."""
+    def _correction_steps(self, mesh: Mesh, V: np.ndarray, starts: np.ndarray, w: np.ndarray,
+                          goal: np.ndarray, strength: float):
+        """The ``refresh`` corrections in turn, each yielded as the corrected vertices: every
+        labelled side of the marked mesh's own reading (its own operator and frame: heat's
+        weights move with the vertices) moved towards ``goal`` (``(1 − strength)·d_r`` of the
+        original, NaN where a vertex was not on the side: then of its ``d_r`` now)."""
         p = self._params
-        for done in range(p["refresh"]):
+        for _ in range(p["refresh"]):
             own = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
             _, _, side, r, d, frame = self._flattening(V, mesh.faces, own, starts, w, mesh.name, solve=False)
             wanted = np.where(np.isnan(goal[side]), (1.0 - strength) * d, goal[side])
             new = V.copy()
             radial_move(new, side, r[side] + _solve_side(own, side, wanted - d, mesh.name),
                         frame.centre, frame)
+            yield new
+            V = new
+
+    def _refreshed(self, mesh: Mesh, V: np.ndarray, starts: np.ndarray, w: np.ndarray,
+                   goal: np.ndarray, strength: float, signal: float,
+                   target: float | None) -> tuple[np.ndarray, int]:
+        """``V`` after the corrections of :meth:`_correction_steps`, within the SNR target: a
+        correction that would overspend it is applied only in part, and is the last; returns
+        ``V`` and the corrections made."""
+        done = 0
+        for new in self._correction_steps(mesh, V, starts, w, goal, strength):
+            done += 1
             if target is None:
                 V = new
                 continue
             # eq 30: the largest share of this correction whose total displacement meets the target
-            budget = signal / 10 ** (target / 10)
-            before, step = V - mesh.vertices, new - V
-            # |before + s·step|² = a s² + b s + c
-            a, b, c = (float(np.sum(step * step)), 2.0 * float(np.sum(before * step)),
-                       float(np.sum(before * before)))
-            if c + b + a <= budget:
+            fits, share = _share_within(V - mesh.vertices, new - V, signal / 10 ** (target / 10))
+            if fits:
                 V = new
                 continue
-            share = 0.0
-            if c < budget:
-                share = (-b + math.sqrt(max(b * b - 4.0 * a * (c - budget), 0.0))) / (2.0 * a)
-            return V + min(max(share, 0.0), 1.0) * step, done + 1
-        return V, p["refresh"]
+            return V + share * (new - V), done
+        return V, done
 
-    def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+    def _stages(self, mesh: Mesh, op, starts: np.ndarray, w: np.ndarray, strength: float):
+        """The marking in stages: yields the vertices with the labelled sides shrunk by
+        ``strength``, then after each correction; each with the vertices that the shrink moved
+        and the original's frame."""
+        full, moved, side, r, d_side, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w,
+                                                               mesh.name, hold=self._params["hold"])
+        V = mesh.vertices.copy()
+        radial_move(V, moved, r[moved] + strength * full, frame.centre, frame)
+        yield V, moved, frame
+        goal = np.full(V.shape[0], np.nan)
+        goal[side] = (1.0 - strength) * d_side
+        for new in self._correction_steps(mesh, V, starts, w, goal, strength):
+            yield new, moved, frame
+
+    def _marked_by_amount(self, mesh: Mesh, op, starts: np.ndarray, w: np.ndarray, amount: float):
+        """``snr_db="spoa-mesh"``: the vertices marked by ``amount`` (the strength up to
+        ``max_strength``, the rest in corrections, the last in part); with the strength, the
+        corrections made, the vertices the shrink moved and the original's frame."""
+        strength = min(amount, self._params["max_strength"])
+        stages = self._stages(mesh, op, starts, w, strength)
+        V, moved, frame = next(stages)
+        extra, done = amount - strength, 0
+        while done < extra:
+            new, _, _ = next(stages)
+            share = min(extra - done, 1.0)
+            done += 1
+            V = new if share == 1.0 else V + share * (new - V)
+        return V, strength, done, moved, frame
+
+    def _marked_by_budget(self, mesh: Mesh, op, key: Key, starts: np.ndarray, w: np.ndarray):
+        """The vertices marked at this key's own SNR target (``snr_db`` a number or ``"spoa"``) or
+        at ``strength`` (``snr_db=None``); with the strength, the corrections made, the vertices
+        the shrink moved, the original's frame and the target."""
         p = self._params
-        op = self._operator(mesh)
-        if op.radial_weights_t is None and not hasattr(op, "apply_linear"):
-            raise ConfigError(
-                f"spoa-robust: embedding='scale' needs an operator linear in r (mean, knn, ball-mean, heat), "
-                f"not {p['operator']!r}"
-            )
-        starts, w = self.intervals(key)
         V = mesh.vertices.copy()
         full, moved, side, r, d_side, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w,
                                                                mesh.name, hold=p["hold"])
@@ -351,6 +418,72 @@ class SpoaRobust(SPOA):
             goal = np.full(V.shape[0], np.nan)
             goal[side] = (1.0 - strength) * d_side
             V, corrections = self._refreshed(mesh, V, starts, w, goal, strength, signal, target)
+        return V, strength, corrections, moved, frame, target
+
+    def _mesh_amount(self, mesh: Mesh, op) -> tuple[float, float]:
+        """``snr_db="spoa-mesh"``: one amount of marking for every key on ``mesh``, chosen so that
+        the mean SNR (eq 30, in dB) of :data:`MESH_SNR_KEYS` reference keys marked by it equals
+        the mean SNR of the paper's ``spoa`` with the same keys; returns the amount and that
+        target.  Cached per mesh and parameters."""
+        cache = _MESH_AMOUNTS.setdefault(mesh, {})
+        settings = (MESH_SNR_KEYS, repr(sorted(self._params.items())))
+        if settings in cache:
+            return cache[settings]
+        top_strength, refresh = self._params["max_strength"], self._params["refresh"]
+        signal = float(np.sum(mesh.vertices * mesh.vertices))
+        keys = [f"spoa-mesh-reference-{i}" for i in range(MESH_SNR_KEYS)]
+        target = float(np.mean([self._faithful_snr(mesh, key) for key in keys]))
+        stages = [self._stages(mesh, op, *self.intervals(key), top_strength) for key in keys]
+        marked = [next(stage)[0] for stage in stages]
+        # the shrink is linear in strength: its displacement energy per unit strength²
+        units = [float(np.sum((V - mesh.vertices) ** 2)) / top_strength**2 for V in marked]
+        segments: list[list[tuple[float, float, float]]] = [[] for _ in keys]
+
+        def mean_snr(amount: float) -> float:
+            energies = []
+            for unit, steps in zip(units, segments, strict=True):
+                if amount <= top_strength:
+                    energies.append(amount * amount * unit)
+                    continue
+                k = math.ceil(amount - top_strength)
+                a, b, c = steps[k - 1]
+                x = amount - top_strength - (k - 1)
+                energies.append(a * x * x + b * x + c)
+            return float(np.mean(10.0 * np.log10(signal / np.asarray(energies))))  # eq 30
+
+        # corrections only as far as the budget reaches (each costs a solve per reference key)
+        done = 0
+        while done < refresh and mean_snr(top_strength + done) >= target:
+            for i, stage in enumerate(stages):
+                new = next(stage)[0]
+                segments[i].append(_energy_along(marked[i] - mesh.vertices, new - marked[i]))
+                marked[i] = new
+            done += 1
+        amount = top_strength + done
+        if mean_snr(amount) < target:  # else the budget is not spent, as with snr_db="spoa"
+            low, high = 0.0, amount
+            for _ in range(60):
+                middle = 0.5 * (low + high)
+                low, high = (middle, high) if mean_snr(middle) >= target else (low, middle)
+            amount = low
+        cache[settings] = amount, target
+        return amount, target
+
+    def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+        p = self._params
+        op = self._operator(mesh)
+        if op.radial_weights_t is None and not hasattr(op, "apply_linear"):
+            raise ConfigError(
+                f"spoa-robust: embedding='scale' needs an operator linear in r (mean, knn, ball-mean, heat), "
+                f"not {p['operator']!r}"
+            )
+        starts, w = self.intervals(key)
+        amount = None
+        if p["snr_db"] == "spoa-mesh":
+            amount, target = self._mesh_amount(mesh, op)
+            V, strength, corrections, moved, frame = self._marked_by_amount(mesh, op, starts, w, amount)
+        else:
+            V, strength, corrections, moved, frame, target = self._marked_by_budget(mesh, op, key, starts, w)
         marked = mesh.with_vertices(V, note=f"spoa-robust scaled watermark (strength {strength:.4g})")
         if p["refresh"]:  # read as detection will: with the marked mesh's own operator
             op = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
@@ -361,6 +494,7 @@ class SpoaRobust(SPOA):
             "snr_target_db": None if target is None else float(target),
             "moved_vertices_planned": int(moved.size),
             "refresh_corrections": corrections,
+            "amount": amount,
         }
         report = make_report(
             self, mesh, marked, iterations=1 + corrections, ratio=float(np.nanmean(per_interval)),
