@@ -511,7 +511,8 @@ def test_spoa_mesh_marks_every_key_alike_at_the_faithful_mean_snr(fresh_bunny, r
     amounts = {report.details["amount"] for report in reports}
     assert len(amounts) == 1  # one amount of marking for every key
     amount = amounts.pop()
-    assert (0 < amount < top) if not refresh else (top < amount < top + refresh)  # the budget is spent: the mean SNR is the faithful mean
+    # the budget is spent, so the mean SNR is the faithful mean
+    assert (0 < amount < top) if not refresh else (top < amount < top + refresh)
     assert np.mean([report.snr_db for report in reports]) == pytest.approx(faithful, abs=1e-6)
     assert len({round(report.snr_db, 6) for report in reports}) == 4  # each key's own cost
     for report in reports:

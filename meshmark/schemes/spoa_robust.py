@@ -32,6 +32,16 @@ decimation (README, "Beyond the paper"):
   itself with other weights than the embedding used (on the Foot, ``D_w`` 0.19–0.22 where the
   embedding reached 0.06–0.08); ``refresh=3`` corrects the sides against the marked mesh's
   own operator within the SNR target (``configs/ablation-heat-refresh.yaml``).
+  Matched key by key, that target stops each key at a different depth of the corrections. The
+  spread of the correct keys' ratios then costs more than the corrections gain.
+  ``snr_db="spoa-mesh"`` marks every key by one amount per mesh, matched to the faithful
+  scheme's mean SNR.
+  - With ``refresh=10`` (``configs/robust-heat-mesh-snr.yaml``, 150 + 150 keys) one setting
+    is at or below Table 2 from 0 to 50 % on the Bunny, the Foot, the Dino and the Horse.
+  - At 70 % the Gaussian EER is ≤ 1e-2 on all four. The Horse, against wrong-marked keys, is
+    closest: 9.2e-3, empirical 0.013.
+  - The SNR is within 0.06 dB of the faithful mean on these keys, except on the Dino: 0.3 dB
+    under it.
 
 * ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
   cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
