@@ -38,8 +38,8 @@ decimation (README, "Beyond the paper"):
   scheme's mean SNR.
   - With ``refresh=10`` (``configs/robust-heat-mesh-snr.yaml``, 150 + 150 keys) one setting
     is at or below Table 2 from 0 to 50 % on the Bunny, the Foot, the Dino and the Horse.
-  - At 70 % the Gaussian EER is ≤ 1e-2 on all four. The Horse, against wrong-marked keys, is
-    closest: 9.2e-3, empirical 0.013.
+  - At 70 % the Gaussian EER is ≤ 1e-2 on all four with 150 keys, but not on the Horse with
+    1,000 keys (``configs/robust-heat-mesh-snr-horse.yaml``): 0.014 against wrong-marked keys.
   - The SNR is within 0.06 dB of the faithful mean on these keys, except on the Dino: 0.3 dB
     under it.
 
