@@ -342,67 +342,42 @@ class SpoaRobust(SPOA):
         full = _solve_side(op, moved, change, name) if solve else None
         return full, moved, side, r, d[side], frame
 
-    def _correction_steps(self, mesh: Mesh, V: np.ndarray, starts: np.ndarray, w: np.ndarray,
-                          goal: np.ndarray, strength: float):
-        """The ``refresh`` corrections in turn, each yielded as the corrected vertices: every
-        labelled side of the marked mesh's own reading (its own operator and frame: heat's
-        weights move with the vertices) moved towards ``goal`` (``(1 − strength)·d_r`` of the
-        original, NaN where a vertex was not on the side: then of its ``d_r`` now)."""
+    def _stages(self, mesh: Mesh, op, starts: np.ndarray, w: np.ndarray, strength_for):
+        """The marking in stages.  First the labelled sides shrunk by ``strength_for(full)``
+        (``full``: the ``Δr`` that flattens them, the shrink at strength 1), then each of the
+        ``refresh`` corrections: every labelled side of the marked mesh's own reading (its own
+        operator and frame: heat's weights move with the vertices) moved towards the goal
+        ``(1 − strength)·d_r`` of the original (for a vertex not on the side then, of its ``d_r``
+        now).  Yields the vertices after each stage, with the strength, the vertices that the
+        shrink moved and the original's frame."""
         p = self._params
-        for _ in range(p["refresh"]):
-            own = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
-            _, _, side, r, d, frame = self._flattening(V, mesh.faces, own, starts, w, mesh.name, solve=False)
-            wanted = np.where(np.isnan(goal[side]), (1.0 - strength) * d, goal[side])
-            new = V.copy()
-            radial_move(new, side, r[side] + _solve_side(own, side, wanted - d, mesh.name),
-                        frame.centre, frame)
-            yield new
-            V = new
-
-    def _refreshed(self, mesh: Mesh, V: np.ndarray, starts: np.ndarray, w: np.ndarray,
-                   goal: np.ndarray, strength: float, signal: float,
-                   target: float | None) -> tuple[np.ndarray, int]:
-        """``V`` after the corrections of :meth:`_correction_steps`, within the SNR target: a
-        correction that would overspend it is applied only in part, and is the last; returns
-        ``V`` and the corrections made."""
-        done = 0
-        for new in self._correction_steps(mesh, V, starts, w, goal, strength):
-            done += 1
-            if target is None:
-                V = new
-                continue
-            # eq 30: the largest share of this correction whose total displacement meets the target
-            fits, share = _share_within(V - mesh.vertices, new - V, signal / 10 ** (target / 10))
-            if fits:
-                V = new
-                continue
-            return V + share * (new - V), done
-        return V, done
-
-    def _stages(self, mesh: Mesh, op, starts: np.ndarray, w: np.ndarray, strength: float):
-        """The marking in stages: yields the vertices with the labelled sides shrunk by
-        ``strength``, then after each correction; each with the vertices that the shrink moved
-        and the original's frame."""
         full, moved, side, r, d_side, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w,
-                                                               mesh.name, hold=self._params["hold"])
+                                                               mesh.name, hold=p["hold"])
+        strength = strength_for(full)
         V = mesh.vertices.copy()
         radial_move(V, moved, r[moved] + strength * full, frame.centre, frame)
-        yield V, moved, frame
+        yield V, strength, moved, frame
         goal = np.full(V.shape[0], np.nan)
         goal[side] = (1.0 - strength) * d_side
-        for new in self._correction_steps(mesh, V, starts, w, goal, strength):
-            yield new, moved, frame
+        for _ in range(p["refresh"]):
+            own = build_operator(p["operator"], V, mesh.faces, **p["operator_params"])
+            _, _, now, r_now, d_now, frame_now = self._flattening(V, mesh.faces, own, starts, w, mesh.name,
+                                                                  solve=False)
+            wanted = np.where(np.isnan(goal[now]), (1.0 - strength) * d_now, goal[now])
+            V = V.copy()
+            radial_move(V, now, r_now[now] + _solve_side(own, now, wanted - d_now, mesh.name),
+                        frame_now.centre, frame_now)
+            yield V, strength, moved, frame
 
     def _marked_by_amount(self, mesh: Mesh, op, starts: np.ndarray, w: np.ndarray, amount: float):
         """``snr_db="spoa-mesh"``: the vertices marked by ``amount`` (the strength up to
         ``max_strength``, the rest in corrections, the last in part); with the strength, the
         corrections made, the vertices the shrink moved and the original's frame."""
-        strength = min(amount, self._params["max_strength"])
-        stages = self._stages(mesh, op, starts, w, strength)
-        V, moved, frame = next(stages)
+        stages = self._stages(mesh, op, starts, w, lambda full: min(amount, self._params["max_strength"]))
+        V, strength, moved, frame = next(stages)
         extra, done = amount - strength, 0
         while done < extra:
-            new, _, _ = next(stages)
+            new = next(stages)[0]
             share = min(extra - done, 1.0)
             done += 1
             V = new if share == 1.0 else V + share * (new - V)
@@ -410,24 +385,32 @@ class SpoaRobust(SPOA):
 
     def _marked_by_budget(self, mesh: Mesh, op, key: Key, starts: np.ndarray, w: np.ndarray):
         """The vertices marked at this key's own SNR target (``snr_db`` a number or ``"spoa"``) or
-        at ``strength`` (``snr_db=None``); with the strength, the corrections made, the vertices
-        the shrink moved, the original's frame and the target."""
+        at ``strength`` (``snr_db=None``): a correction that would overspend the target is applied
+        only in part, and is the last.  With the strength, the corrections made, the vertices the
+        shrink moved, the original's frame and the target."""
         p = self._params
-        V = mesh.vertices.copy()
-        full, moved, side, r, d_side, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w,
-                                                               mesh.name, hold=p["hold"])
-        strength = p["strength"]
         target = self._faithful_snr(mesh, key) if p["snr_db"] == "spoa" else p["snr_db"]
         signal = float(np.sum(mesh.vertices * mesh.vertices))
-        if target is not None:  # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
+
+        def strength_for(full: np.ndarray) -> float:
+            if target is None:
+                return p["strength"]
+            # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
             needed = math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10)))
-            strength = min(p["max_strength"], needed)
-        radial_move(V, moved, r[moved] + strength * full, frame.centre, frame)
+            return min(p["max_strength"], needed)
+
+        stages = self._stages(mesh, op, starts, w, strength_for)
+        V, strength, moved, frame = next(stages)
         corrections = 0
-        if p["refresh"]:
-            goal = np.full(V.shape[0], np.nan)
-            goal[side] = (1.0 - strength) * d_side
-            V, corrections = self._refreshed(mesh, V, starts, w, goal, strength, signal, target)
+        for new, *_ in stages:
+            corrections += 1
+            if target is not None:
+                # eq 30: the largest share of this correction whose total displacement meets the target
+                fits, share = _share_within(V - mesh.vertices, new - V, signal / 10 ** (target / 10))
+                if not fits:
+                    V = V + share * (new - V)
+                    break
+            V = new
         return V, strength, corrections, moved, frame, target
 
     def _mesh_amount(self, mesh: Mesh, op) -> tuple[float, float]:
@@ -443,7 +426,7 @@ class SpoaRobust(SPOA):
         signal = float(np.sum(mesh.vertices * mesh.vertices))
         keys = [f"spoa-mesh-reference-{i}" for i in range(MESH_SNR_KEYS)]
         target = float(np.mean([self._faithful_snr(mesh, key) for key in keys]))
-        stages = [self._stages(mesh, op, *self.intervals(key), top_strength) for key in keys]
+        stages = [self._stages(mesh, op, *self.intervals(key), lambda full: top_strength) for key in keys]
         marked = [next(stage)[0] for stage in stages]
         # the shrink is linear in strength: its displacement energy per unit strength²
         units = [float(np.sum((V - mesh.vertices) ** 2)) / top_strength**2 for V in marked]
