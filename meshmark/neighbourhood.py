@@ -32,11 +32,15 @@ def unique_edges(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.nda
     keep = np.empty(keys.size, dtype=bool)
     keep[0] = True
     np.not_equal(keys[1:], keys[:-1], out=keep[1:])
-    keys = keys[keep]
+    # np.compress, not keys[keep]: the mask alternates (most edges come twice), which makes
+    # boolean indexing ~3x slower (1.4 against 0.4 ms on the Bunny)
+    keys = np.compress(keep, keys)
     u = keys // kind(n)
     v = keys - u * kind(n)
     proper = u != v
-    return u[proper].astype(np.int64), v[proper].astype(np.int64)
+    if not proper.all():
+        u, v = np.compress(proper, u), np.compress(proper, v)
+    return u.astype(np.int64), v.astype(np.int64)
 
 
 def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
@@ -61,7 +65,7 @@ def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
     first = np.empty(keys.size, dtype=bool)
     first[0] = True
     np.not_equal(keys[1:], keys[:-1], out=first[1:])
-    keys = keys[first]
+    keys = np.compress(first, keys)  # faster than keys[first] for this alternating mask
     rows = keys // n
     cols = keys - rows * n
     off_diagonal = rows != cols  # degenerate faces repeat a vertex

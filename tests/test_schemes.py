@@ -129,6 +129,25 @@ def test_vectorised_ratios_match_per_interval(small_bunny):
             assert batch[i, o] == pytest.approx(np.nanmean(scheme.interval_ratios(prepared, key, o)))
 
 
+def test_direct_count_and_range_counter_give_the_same_ratios(small_bunny):
+    """Few keys are counted member by member, many through the range counter: the same bits."""
+    from meshmark.schemes.spoa import DIRECT_COUNT_FACTOR
+
+    scheme = get_scheme("spoa")
+    marked, _ = scheme.embed(small_bunny, "k0")
+    keys = ["k0", "k1", "k2"]
+    direct_prepared = scheme.prepare(marked)
+    direct = scheme.ratios_by_orientation(direct_prepared, keys)
+    assert direct_prepared._counter is None  # three keys stay under DIRECT_COUNT_FACTOR
+    counted_prepared = scheme.prepare(marked)
+    assert counted_prepared.counter is not None  # built first: every call uses it
+    counted = scheme.ratios_by_orientation(counted_prepared, keys)
+    np.testing.assert_array_equal(direct, counted)
+    many = [f"k{i}" for i in range(4 * DIRECT_COUNT_FACTOR)]  # past the factor: the counter is built
+    scheme.ratios_by_orientation(direct_prepared, many)
+    assert direct_prepared._counter is not None
+
+
 def test_poa_snr_target(small_bunny):
     scheme = get_scheme("poa", n_marks=100, snr_db=55.0)
     marked, report = scheme.embed(small_bunny, 5)

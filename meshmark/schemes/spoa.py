@@ -115,8 +115,7 @@ class RangeCounter:
             size = np.maximum(stop - start, 0)
             total = int(size.sum())
             if total:
-                rows = np.repeat(np.arange(lo.size), size)
-                members = np.repeat(start - np.cumsum(size) + size, size) + np.arange(total)
+                rows, members = _range_members(start, size)
                 hit = self.rank[members] < q[rows]
                 if weighted:
                     out = out + np.bincount(rows, weights=hit * self.weights[members], minlength=lo.size)
@@ -167,6 +166,18 @@ def _prefix_sums(d: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray
     out = np.zeros((rows.shape[0], d.size + 1))
     np.cumsum(rows, axis=1, out=out[:, 1:])
     return out
+
+
+#: below this many members per vertex (all keys, one orientation), ``ratios`` compares the
+#: members directly instead of building the :class:`RangeCounter` (same counts exactly)
+DIRECT_COUNT_FACTOR = 4
+
+
+def _range_members(lo: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions ``lo[i] … lo[i] + size[i] − 1`` of all ranges in one array, and each one's range."""
+    rows = np.repeat(np.arange(lo.size), size)
+    members = np.repeat(lo - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
+    return rows, members
 
 
 def _in_prefix_order(lo: np.ndarray, hi: np.ndarray, n: int, orientation: int):
@@ -566,8 +577,7 @@ class SPOA(Scheme):
         b = self._params["b"]
         use = np.flatnonzero(self._usable(hi - lo, n_neg, n_pos, w))
         size = hi[use] - lo[use]
-        rows = np.repeat(np.arange(use.size), size)
-        members = np.repeat(lo[use] - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
+        rows, members = _range_members(lo[use], size)
         thr = np.where(w[use] > 0, b * s_l[use], -b * s_r[use])
         seg, limit, plus = d[members], thr[rows], w[use][rows] > 0
         tail = np.where(plus, seg > limit, seg < limit)  # eq 26: d_r > bσ_l, or d_r < −bσ_r
@@ -599,18 +609,25 @@ class SPOA(Scheme):
             lo_u, hi_u, cnt_u = lo[use], hi[use], count[use]
             thr = np.where(w > 0, b * s_l, b * s_r)[use]
             plus = w[use] > 0
-            counter = prepared.counter
-            # w = +1: #(d_r > bσ_l) = N − #(d_r ≤ bσ_l); w = −1: #(d_r < −bσ_r)   (eq 26)
-            q = np.where(
-                plus,
-                np.searchsorted(counter.values, thr, side="right"),
-                np.searchsorted(counter.values, -thr, side="left"),
-            )
             weighted = prepared.weights_sorted is not None
-            # one counter for both signs: orientation 1 is orientation 0 reversed
-            below = counter.count_below(*_in_prefix_order(lo_u, hi_u, counter.n, o), q, weighted=weighted)
             mass = self._interval_mass(prefix, lo_u, hi_u, o) if weighted else cnt_u
-            tail = np.where(plus, mass - below, below)
+            if not weighted and prepared._counter is None and cnt_u.sum() <= DIRECT_COUNT_FACTOR * theta.size:
+                # few keys: compare each member, cheaper than building the range counter
+                rows, members = _range_members(lo_u, cnt_u)
+                seg = prepared.d_sorted[o][members]
+                hit = np.where(plus[rows], seg > thr[rows], seg < -thr[rows])  # eq 26
+                tail = np.bincount(rows, weights=hit, minlength=lo_u.size)
+            else:
+                counter = prepared.counter
+                # w = +1: #(d_r > bσ_l) = N − #(d_r ≤ bσ_l); w = −1: #(d_r < −bσ_r)   (eq 26)
+                q = np.where(
+                    plus,
+                    np.searchsorted(counter.values, thr, side="right"),
+                    np.searchsorted(counter.values, -thr, side="left"),
+                )
+                # one counter for both signs: orientation 1 is orientation 0 reversed
+                below = counter.count_below(*_in_prefix_order(lo_u, hi_u, counter.n, o), q, weighted=weighted)
+                tail = np.where(plus, mass - below, below)
             ratio = tail / mass  # eq 26 (shares of weight when weighted)
             k_use = key_of[use]
             n_int = np.bincount(k_use, minlength=len(keys))
