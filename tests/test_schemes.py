@@ -462,3 +462,37 @@ def test_spread_statistic_equals_the_per_interval_reading_and_detects(small_bunn
     assert not spread.detect(small_bunny, key, n_reference=32).detected
     wrong = spread.detect_many(marked, [f"wrong-key-{i:04d}" for i in range(20)], n_reference=32)
     assert not any(r.detected for r in wrong)
+
+
+def test_tail_mean_statistic_is_the_mean_of_the_per_threshold_ratios_and_detects(small_bunny):
+    thresholds = (0.2, 0.35, 0.5)
+    tail_mean = get_scheme("spoa-robust", statistic="tail-mean", thresholds=thresholds)
+    assert tail_mean.params["thresholds"] == thresholds and not tail_mean.higher_is_marked
+    assert get_scheme("spoa-robust", statistic="tail-mean").params["thresholds"] == (0.2, 0.3, 0.4, 0.5)
+    assert "thresholds" not in get_scheme("spoa-robust").params  # other settings keep their parameters
+    key = "tail-mean-key"
+    marked, _ = tail_mean.embed(small_bunny, key)
+    keys = [key] + [f"another-key-{i:04d}" for i in range(30)]  # past the direct count: the range counter
+    prepared = tail_mean.prepare(marked)
+    per_threshold = [get_scheme("spoa-robust", b=b).ratios_by_orientation(prepared, keys) for b in thresholds]
+    both = tail_mean.ratios_by_orientation(prepared, keys)
+    np.testing.assert_allclose(both, np.mean(per_threshold, axis=0), rtol=1e-12)
+    one = tail_mean.ratios_by_orientation(tail_mean.prepare(marked), [key])  # the direct count
+    np.testing.assert_allclose(one, both[:1], rtol=1e-12)
+    found = tail_mean.detect(marked, key, n_reference=32)
+    assert found.detected and found.ratio == pytest.approx(both[0].min())
+    assert not tail_mean.detect(small_bunny, key, n_reference=32).detected
+    wrong = tail_mean.detect_many(marked, [f"wrong-key-{i:04d}" for i in range(20)], n_reference=32)
+    assert not any(r.detected for r in wrong)
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    ({"statistic": "tail-mean", "thresholds": []}, "non-empty list"),
+    ({"statistic": "tail-mean", "thresholds": "0.3"}, "non-empty list"),
+    ({"statistic": "tail-mean", "thresholds": [0.3, 0]}, r"number in \(0, 10\]"),
+    ({"statistic": "tail-mean", "thresholds": [0.3, float("nan")]}, r"number in \(0, 10\]"),
+    ({"thresholds": [0.3]}, "only to statistic='tail-mean'"),
+])
+def test_tail_mean_thresholds_are_validated(params, message):
+    with pytest.raises(ConfigError, match=message):
+        get_scheme("spoa-robust", **params)

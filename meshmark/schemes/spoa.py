@@ -597,42 +597,53 @@ class SPOA(Scheme):
         return starts, w, np.repeat(np.arange(len(keys)), [s.size for s, _ in per_key])
 
     def ratios_by_orientation(self, prepared: SpoaPrepared, keys: Sequence[Key]) -> np.ndarray:
+        return self._tail_ratios(prepared, keys, (self._params["b"],))[0]
+
+    def _tail_ratios(
+        self, prepared: SpoaPrepared, keys: Sequence[Key], thresholds: Sequence[float]
+    ) -> np.ndarray:
+        """``D_w`` (eq 26–27) of each key and orientation with each ``b`` of ``thresholds``,
+        shape (len(thresholds), len(keys), 2); the intervals' statistics are read once."""
         keys = list(keys)
         starts, w, key_of = self._concatenated_intervals(keys)
-        out = np.full((len(keys), 2), np.nan)
-        b = self._params["b"]
+        out = np.full((len(thresholds), len(keys), 2), np.nan)
+        weighted = prepared.weights_sorted is not None
         for o in (0, 1):
             theta, prefix = prepared.theta_sorted[o], prepared.prefix
             lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(theta, prefix, starts, o)
             count = hi - lo
             use = self._usable(count, n_neg, n_pos, w)
             lo_u, hi_u, cnt_u = lo[use], hi[use], count[use]
-            thr = np.where(w > 0, b * s_l, b * s_r)[use]
             plus = w[use] > 0
-            weighted = prepared.weights_sorted is not None
+            sigma = np.where(w > 0, s_l, s_r)[use]  # the side that bounds the tail (eq 26)
             mass = self._interval_mass(prefix, lo_u, hi_u, o) if weighted else cnt_u
-            if not weighted and prepared._counter is None and cnt_u.sum() <= DIRECT_COUNT_FACTOR * theta.size:
-                # few keys: compare each member, cheaper than building the range counter
-                rows, members = _range_members(lo_u, cnt_u)
-                seg = prepared.d_sorted[o][members]
-                hit = np.where(plus[rows], seg > thr[rows], seg < -thr[rows])  # eq 26
-                tail = np.bincount(rows, weights=hit, minlength=lo_u.size)
-            else:
-                counter = prepared.counter
-                # w = +1: #(d_r > bσ_l) = N − #(d_r ≤ bσ_l); w = −1: #(d_r < −bσ_r)   (eq 26)
-                q = np.where(
-                    plus,
-                    np.searchsorted(counter.values, thr, side="right"),
-                    np.searchsorted(counter.values, -thr, side="left"),
-                )
-                # one counter for both signs: orientation 1 is orientation 0 reversed
-                below = counter.count_below(*_in_prefix_order(lo_u, hi_u, counter.n, o), q, weighted=weighted)
-                tail = np.where(plus, mass - below, below)
-            ratio = tail / mass  # eq 26 (shares of weight when weighted)
             k_use = key_of[use]
             n_int = np.bincount(k_use, minlength=len(keys))
-            with np.errstate(invalid="ignore", divide="ignore"):
-                out[:, o] = np.bincount(k_use, weights=ratio, minlength=len(keys)) / n_int  # eq 27
+            direct = (not weighted and prepared._counter is None
+                      and cnt_u.sum() * len(thresholds) <= DIRECT_COUNT_FACTOR * theta.size)
+            if direct:  # few keys: compare each member, cheaper than building the range counter
+                rows, members = _range_members(lo_u, cnt_u)
+                seg, plus_rows = prepared.d_sorted[o][members], plus[rows]
+            for t, b in enumerate(thresholds):
+                thr = b * sigma
+                if direct:
+                    hit = np.where(plus_rows, seg > thr[rows], seg < -thr[rows])  # eq 26
+                    tail = np.bincount(rows, weights=hit, minlength=lo_u.size)
+                else:
+                    counter = prepared.counter
+                    # w = +1: #(d_r > bσ_l) = N − #(d_r ≤ bσ_l); w = −1: #(d_r < −bσ_r)   (eq 26)
+                    q = np.where(
+                        plus,
+                        np.searchsorted(counter.values, thr, side="right"),
+                        np.searchsorted(counter.values, -thr, side="left"),
+                    )
+                    # one counter for both signs: orientation 1 is orientation 0 reversed
+                    below = counter.count_below(*_in_prefix_order(lo_u, hi_u, counter.n, o), q,
+                                                weighted=weighted)
+                    tail = np.where(plus, mass - below, below)
+                ratio = tail / mass  # eq 26 (shares of weight when weighted)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    out[t, :, o] = np.bincount(k_use, weights=ratio, minlength=len(keys)) / n_int  # eq 27
         return out
 
     # ---- embedding (eq 20, G1/G2) -------------------------------------------------------

@@ -79,8 +79,12 @@ from .spoa import SPOA
 EMBEDDINGS = ("scale", "cut")
 
 #: what detection scores: ``tail``, the paper's ``D_w`` (eq 26–27); ``spread``, the mean over
-#: intervals of ``w·log(σ_l / σ_r)`` (eq 17–18's side deviations; beyond the paper)
-STATISTICS = ("tail", "spread")
+#: intervals of ``w·log(σ_l / σ_r)`` (eq 17–18's side deviations; beyond the paper);
+#: ``tail-mean``, the mean of ``D_w`` over several thresholds ``b`` (beyond the paper)
+STATISTICS = ("tail", "spread", "tail-mean")
+
+#: ``statistic="tail-mean"``: the thresholds ``b`` whose ``D_w`` are averaged, by default
+DEFAULT_THRESHOLDS = (0.2, 0.3, 0.4, 0.5)
 
 
 #: ``snr_db`` values that match the paper's ``spoa``: per key, or once per mesh
@@ -105,6 +109,15 @@ DEFAULTS = {
 
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _thresholds(values) -> tuple[float, ...]:
+    """``thresholds`` as a tuple of floats, each in (0, 10]; raises ``ConfigError`` otherwise."""
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__len__") or len(values) == 0:
+        raise ConfigError(f"spoa-robust: thresholds must be a non-empty list of numbers, got {values!r}")
+    if not all(_is_number(b) and math.isfinite(b) and 0 < b <= 10 for b in values):
+        raise ConfigError(f"spoa-robust: every threshold must be a number in (0, 10], got {list(values)!r}")
+    return tuple(float(b) for b in values)
 
 
 def _energy_along(before: np.ndarray, step: np.ndarray) -> tuple[float, float, float]:
@@ -214,7 +227,14 @@ class SpoaRobust(SPOA):
         part).  The scale embedding shrinks the labelled side's deviation by
         ``1 − strength``, which this reads directly, from every vertex of the interval
         rather than from a count beyond a threshold.  ``DetectionResult.ratio`` then holds
-        this statistic.
+        this statistic.  ``"tail-mean"`` (beyond the paper): the mean of ``D_w`` over the
+        thresholds ``b`` in ``thresholds`` (lower = more marked).  The scale embedding
+        shrinks the whole labelled side, so the shares beyond every threshold fall; their
+        mean weighs each vertex by how far past ``σ`` it lies instead of one cut at ``b``.
+        ``b`` itself takes no part in detection then.
+    thresholds : sequence of float
+        ``statistic="tail-mean"`` only: the values of ``b`` averaged, each in (0, 10];
+        default :data:`DEFAULT_THRESHOLDS`.
     refresh : int, 0..10
         ``"scale"`` only (beyond the paper): after shrinking the labelled sides against the
         original's operator, correct them up to this many times against the operator and
@@ -250,6 +270,7 @@ class SpoaRobust(SPOA):
         refresh: int = 0,
         max_strength: float = 1.0,
         hold: bool = False,
+        thresholds=_UNSET,
         **params,
     ) -> None:
         if statistic not in STATISTICS:
@@ -295,10 +316,17 @@ class SpoaRobust(SPOA):
             hold=bool(hold),
         )
         self.higher_is_marked = statistic == "spread"
+        if statistic == "tail-mean":
+            chosen = DEFAULT_THRESHOLDS if thresholds is _UNSET else thresholds
+            self._params["thresholds"] = _thresholds(chosen)
+        elif thresholds is not _UNSET:
+            raise ConfigError("spoa-robust: thresholds applies only to statistic='tail-mean'")
 
     def ratios_by_orientation(self, prepared, keys) -> np.ndarray:
         if self._params["statistic"] == "tail":
             return super().ratios_by_orientation(prepared, keys)
+        if self._params["statistic"] == "tail-mean":
+            return self._tail_ratios(prepared, keys, self._params["thresholds"]).mean(axis=0)
         keys = list(keys)
         starts, w, key_of = self._concatenated_intervals(keys)
         out = np.full((len(keys), 2), np.nan)
