@@ -42,6 +42,10 @@ decimation (README, "Beyond the paper"):
     1,000 keys (``configs/robust-heat-mesh-snr-horse.yaml``): 0.014 against wrong-marked keys.
   - The SNR is within 0.06 dB of the faithful mean on these keys, except on the Dino: 0.3 dB
     under it.
+  - ``statistic="tail-mean"`` (detection only) reads the mean of ``D_w`` over b = 0.2–0.5
+    instead of ``D_w`` at b = 0.3: lower EERs at 50–70 % on all four meshes in a 100-key scan,
+    and on the Horse with 1,000 keys at every level; 70 % against wrong-marked keys 0.014 →
+    0.011, still above 1e-2 (``configs/robust-heat-mesh-snr-tail-mean-horse.yaml``).
 
 * ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
   cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
