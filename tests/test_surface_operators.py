@@ -548,6 +548,13 @@ def test_spoa_mesh_is_calibrated_once_per_mesh_and_setting(fresh_bunny, monkeypa
     assert len(calls) == 4
     _mesh_snr_scheme(refresh=2).embed(fresh_bunny, "k1")  # another setting
     assert len(calls) == 8
+    # detection-only parameters do not change the marking: the calibration is shared
+    _, tail = _mesh_snr_scheme(refresh=2, b=0.5).embed(fresh_bunny, "k1")
+    _, tail_mean = _mesh_snr_scheme(refresh=2, statistic="tail-mean").embed(fresh_bunny, "k1")
+    assert len(calls) == 8
+    assert tail.details["amount"] == tail_mean.details["amount"]
+    _mesh_snr_scheme(refresh=2, t_deg=0.6).embed(fresh_bunny, "k1")  # the intervals change the marking
+    assert len(calls) == 12
 
 
 def test_spoa_mesh_is_checked():

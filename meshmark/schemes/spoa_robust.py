@@ -101,6 +101,10 @@ MESH_SNR_KEYS = 32
 #: mesh once per process, so the calibration is kept with the mesh
 _MESH_AMOUNTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
+#: parameters that only detection reads when the embedding is ``scale``: the calibration's cache
+#: key leaves them out, so that settings which differ only in them share one calibration
+_DETECTION_ONLY = ("b", "statistic", "thresholds")
+
 #: what a parameter left out means depends on the embedding (see :class:`SpoaRobust`)
 _UNSET = object()
 
@@ -219,11 +223,13 @@ class SpoaRobust(SPOA):
         marking is chosen per mesh: the strength up to ``max_strength``, then corrections
         (``refresh``), the last in part.  It is the amount whose mean SNR (in dB) over
         :data:`MESH_SNR_KEYS` reference keys equals the faithful scheme's mean SNR over the
-        same keys, computed once per mesh and setting.  Every key is then marked by the same
-        amount, at its own cost in SNR.  With ``"spoa"`` the share of the corrections that a
-        key's budget allows differs from key to key, and so does its detection ratio.
+        same keys, computed once per mesh and embedding setting (settings that differ only in
+        what detection reads, ``b``, ``statistic`` and ``thresholds``, share it).  Every key is
+        then marked by the same amount, at its own cost in SNR.  With ``"spoa"`` the share of
+        the corrections that a key's budget allows differs from key to key, and so does its
+        detection ratio.
         None: use ``strength``.
-    statistic : {"tail", "spread"}
+    statistic : {"tail", "spread", "tail-mean"}
         What detection scores.  ``"tail"`` (default): the paper's ``D_w``, the mean tail
         share beyond ``b·σ`` (eq 26–27; lower = more marked).  ``"spread"`` (beyond the
         paper): the mean over usable intervals of ``w_m · (log σ_l − log σ_r)``, the log
@@ -451,7 +457,8 @@ class SpoaRobust(SPOA):
         the mean SNR of the paper's ``spoa`` with the same keys; returns the amount and that
         target.  Cached per mesh and parameters."""
         cache = _MESH_AMOUNTS.setdefault(mesh, {})
-        settings = (MESH_SNR_KEYS, repr(sorted(self._params.items())))
+        embedding = {k: v for k, v in self._params.items() if k not in _DETECTION_ONLY}
+        settings = (MESH_SNR_KEYS, repr(sorted(embedding.items())))
         if settings in cache:
             return cache[settings]
         top_strength, refresh = self._params["max_strength"], self._params["refresh"]
