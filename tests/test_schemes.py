@@ -486,12 +486,65 @@ def test_tail_mean_statistic_is_the_mean_of_the_per_threshold_ratios_and_detects
     assert not any(r.detected for r in wrong)
 
 
+def _contrast_by_hand(scheme, mesh, key, flip=False):
+    """Mean over thresholds and usable intervals of the labelled tail's share less the opposite
+    tail's, one interval after the other (eq 17–18 and 26, both sides)."""
+    prepared = scheme.prepare(mesh)
+    theta, d = prepared.theta_sorted[int(flip)], prepared.d_sorted[int(flip)]
+    starts, w = scheme.intervals(key)
+    per_threshold = []
+    for b in scheme.params["thresholds"]:
+        values = []
+        for start, label in zip(starts, w, strict=True):
+            inside = d[(theta >= start) & (theta < start + scheme.t)]
+            neg, pos = inside[inside < 0], inside[inside > 0]
+            if inside.size < scheme.params["min_interval_vertices"] or neg.size < 2 or pos.size < 2:
+                continue
+            sigma_l = np.sqrt(np.sum(neg**2) / (neg.size - 1))  # eq 17
+            sigma_r = np.sqrt(np.sum(pos**2) / (pos.size - 1))  # eq 18
+            upper, lower = np.sum(inside > b * sigma_l), np.sum(inside < -b * sigma_r)  # eq 26's two tails
+            labelled, opposite = (upper, lower) if label > 0 else (lower, upper)
+            values.append((labelled - opposite) / inside.size)
+        per_threshold.append(np.mean(values))
+    return float(np.mean(per_threshold))
+
+
+def test_tail_contrast_equals_the_per_interval_reading_and_detects(small_bunny):
+    contrast = get_scheme("spoa-robust", statistic="tail-contrast", thresholds=(0.2, 0.4))
+    assert contrast.params["thresholds"] == (0.2, 0.4) and not contrast.higher_is_marked
+    assert get_scheme("spoa-robust", statistic="tail-contrast").params["thresholds"] == (0.2, 0.3, 0.4, 0.5)
+    key = "tail-contrast-key"
+    marked, _ = contrast.embed(small_bunny, key)
+    keys = [key] + [f"another-key-{i:04d}" for i in range(30)]  # past the direct count: the range counter
+    both = contrast.ratios_by_orientation(contrast.prepare(marked), keys)
+    for i in (0, 1, 7):
+        for flip in (False, True):
+            assert both[i, int(flip)] == pytest.approx(_contrast_by_hand(contrast, marked, keys[i], flip),
+                                                       rel=1e-9)
+    one = contrast.ratios_by_orientation(contrast.prepare(marked), [key])  # the direct count
+    np.testing.assert_allclose(one, both[:1], rtol=1e-12)
+    # the opposite tail grows on the marked mesh: the contrast falls by more than the labelled tail
+    tail_mean = get_scheme("spoa-robust", statistic="tail-mean", thresholds=(0.2, 0.4))
+    opposite_marked = tail_mean.ratios_by_orientation(tail_mean.prepare(marked), [key])[0, 0] - both[0, 0]
+    original = contrast.prepare(small_bunny)
+    opposite_original = (tail_mean.ratios_by_orientation(original, [key])[0, 0]
+                         - contrast.ratios_by_orientation(original, [key])[0, 0])
+    assert opposite_marked > opposite_original + 0.05
+    found = contrast.detect(marked, key, n_reference=32)
+    assert found.detected and found.ratio == pytest.approx(both[0].min())
+    assert not contrast.detect(small_bunny, key, n_reference=32).detected
+    wrong = contrast.detect_many(marked, [f"wrong-key-{i:04d}" for i in range(20)], n_reference=32)
+    assert not any(r.detected for r in wrong)
+
+
 @pytest.mark.parametrize(("params", "message"), [
     ({"statistic": "tail-mean", "thresholds": []}, "non-empty list"),
     ({"statistic": "tail-mean", "thresholds": "0.3"}, "non-empty list"),
     ({"statistic": "tail-mean", "thresholds": [0.3, 0]}, r"number in \(0, 10\]"),
     ({"statistic": "tail-mean", "thresholds": [0.3, float("nan")]}, r"number in \(0, 10\]"),
-    ({"thresholds": [0.3]}, "only to statistic='tail-mean'"),
+    ({"statistic": "tail-contrast", "thresholds": [-0.3]}, r"number in \(0, 10\]"),
+    ({"thresholds": [0.3]}, "only to statistic='tail-mean' or 'tail-contrast'"),
+    ({"statistic": "spread", "thresholds": [0.3]}, "only to statistic='tail-mean' or 'tail-contrast'"),
 ])
 def test_tail_mean_thresholds_are_validated(params, message):
     with pytest.raises(ConfigError, match=message):

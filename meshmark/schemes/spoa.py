@@ -185,6 +185,29 @@ def _in_prefix_order(lo: np.ndarray, hi: np.ndarray, n: int, orientation: int):
     return (lo, hi) if orientation == 0 else (n - hi, n - lo)
 
 
+def _tail_count(prepared, orientation: int, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray, members,
+                upper: np.ndarray, sigma: np.ndarray, b: float) -> np.ndarray:
+    """Members (or their weight) of each range ``lo:hi`` of ``orientation`` in a tail of eq 26:
+    ``d_r > bσ`` where ``upper``, else ``d_r < −bσ``.  ``members``: ``(rows, d_r)`` of every
+    member, to compare directly, or None to ask the range counter."""
+    thr = b * sigma
+    if members is not None:
+        rows, seg = members
+        hit = np.where(upper[rows], seg > thr[rows], seg < -thr[rows])  # eq 26
+        return np.bincount(rows, weights=hit, minlength=lo.size)
+    counter = prepared.counter
+    # upper: #(d_r > bσ) = N − #(d_r ≤ bσ); lower: #(d_r < −bσ)   (eq 26)
+    q = np.where(
+        upper,
+        np.searchsorted(counter.values, thr, side="right"),
+        np.searchsorted(counter.values, -thr, side="left"),
+    )
+    # one counter for both signs: orientation 1 is orientation 0 reversed
+    below = counter.count_below(*_in_prefix_order(lo, hi, counter.n, orientation), q,
+                                weighted=prepared.weights_sorted is not None)
+    return np.where(upper, mass - below, below)
+
+
 def _side_sigmas(n_neg, ss_neg, n_pos, ss_pos, w_neg=None, w_pos=None):
     """One-sided deviations, eq 17–18; weighted: the weighted mean square times n/(n−1)."""
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -600,10 +623,15 @@ class SPOA(Scheme):
         return self._tail_ratios(prepared, keys, (self._params["b"],))[0]
 
     def _tail_ratios(
-        self, prepared: SpoaPrepared, keys: Sequence[Key], thresholds: Sequence[float]
+        self, prepared: SpoaPrepared, keys: Sequence[Key], thresholds: Sequence[float], contrast: bool = False
     ) -> np.ndarray:
         """``D_w`` (eq 26–27) of each key and orientation with each ``b`` of ``thresholds``,
-        shape (len(thresholds), len(keys), 2); the intervals' statistics are read once."""
+        shape (len(thresholds), len(keys), 2); the intervals' statistics are read once.
+
+        ``contrast`` (beyond the paper): per interval, the labelled tail's share minus the
+        opposite tail's, the members of the other side beyond ``b`` times the labelled side's
+        deviation (``d_r < −bσ_r`` where eq 26 counts ``d_r > bσ_l``, and the reverse), over the
+        intervals whose two sides both have a deviation."""
         keys = list(keys)
         starts, w, key_of = self._concatenated_intervals(keys)
         out = np.full((len(thresholds), len(keys), 2), np.nan)
@@ -613,34 +641,27 @@ class SPOA(Scheme):
             lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(theta, prefix, starts, o)
             count = hi - lo
             use = self._usable(count, n_neg, n_pos, w)
+            if contrast:
+                use &= (n_neg >= 2) & (n_pos >= 2)
             lo_u, hi_u, cnt_u = lo[use], hi[use], count[use]
             plus = w[use] > 0
-            sigma = np.where(w > 0, s_l, s_r)[use]  # the side that bounds the tail (eq 26)
+            # (upper tail?, the deviation that bounds it): the labelled tail (eq 26), then the opposite
+            tails = [(plus, np.where(w > 0, s_l, s_r)[use])]
+            if contrast:
+                tails.append((~plus, np.where(w > 0, s_r, s_l)[use]))
             mass = self._interval_mass(prefix, lo_u, hi_u, o) if weighted else cnt_u
             k_use = key_of[use]
             n_int = np.bincount(k_use, minlength=len(keys))
             direct = (not weighted and prepared._counter is None
-                      and cnt_u.sum() * len(thresholds) <= DIRECT_COUNT_FACTOR * theta.size)
+                      and cnt_u.sum() * len(thresholds) * len(tails) <= DIRECT_COUNT_FACTOR * theta.size)
+            members = None
             if direct:  # few keys: compare each member, cheaper than building the range counter
-                rows, members = _range_members(lo_u, cnt_u)
-                seg, plus_rows = prepared.d_sorted[o][members], plus[rows]
+                rows, positions = _range_members(lo_u, cnt_u)
+                members = rows, prepared.d_sorted[o][positions]
             for t, b in enumerate(thresholds):
-                thr = b * sigma
-                if direct:
-                    hit = np.where(plus_rows, seg > thr[rows], seg < -thr[rows])  # eq 26
-                    tail = np.bincount(rows, weights=hit, minlength=lo_u.size)
-                else:
-                    counter = prepared.counter
-                    # w = +1: #(d_r > bσ_l) = N − #(d_r ≤ bσ_l); w = −1: #(d_r < −bσ_r)   (eq 26)
-                    q = np.where(
-                        plus,
-                        np.searchsorted(counter.values, thr, side="right"),
-                        np.searchsorted(counter.values, -thr, side="left"),
-                    )
-                    # one counter for both signs: orientation 1 is orientation 0 reversed
-                    below = counter.count_below(*_in_prefix_order(lo_u, hi_u, counter.n, o), q,
-                                                weighted=weighted)
-                    tail = np.where(plus, mass - below, below)
+                tail = _tail_count(prepared, o, lo_u, hi_u, mass, members, *tails[0], b)
+                if contrast:
+                    tail = tail - _tail_count(prepared, o, lo_u, hi_u, mass, members, *tails[1], b)
                 ratio = tail / mass  # eq 26 (shares of weight when weighted)
                 with np.errstate(invalid="ignore", divide="ignore"):
                     out[t, :, o] = np.bincount(k_use, weights=ratio, minlength=len(keys)) / n_int  # eq 27

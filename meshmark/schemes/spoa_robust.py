@@ -84,10 +84,14 @@ EMBEDDINGS = ("scale", "cut")
 
 #: what detection scores: ``tail``, the paper's ``D_w`` (eq 26–27); ``spread``, the mean over
 #: intervals of ``w·log(σ_l / σ_r)`` (eq 17–18's side deviations; beyond the paper);
-#: ``tail-mean``, the mean of ``D_w`` over several thresholds ``b`` (beyond the paper)
-STATISTICS = ("tail", "spread", "tail-mean")
+#: ``tail-mean``, the mean of ``D_w`` over several thresholds ``b``; ``tail-contrast``, the same less
+#: the opposite tails' shares (both beyond the paper)
+STATISTICS = ("tail", "spread", "tail-mean", "tail-contrast")
 
-#: ``statistic="tail-mean"``: the thresholds ``b`` whose ``D_w`` are averaged, by default
+#: the statistics that average over ``thresholds``
+MULTI_THRESHOLD = ("tail-mean", "tail-contrast")
+
+#: ``statistic="tail-mean"`` or ``"tail-contrast"``: the thresholds ``b`` averaged, by default
 DEFAULT_THRESHOLDS = (0.2, 0.3, 0.4, 0.5)
 
 
@@ -229,7 +233,7 @@ class SpoaRobust(SPOA):
         the corrections that a key's budget allows differs from key to key, and so does its
         detection ratio.
         None: use ``strength``.
-    statistic : {"tail", "spread", "tail-mean"}
+    statistic : {"tail", "spread", "tail-mean", "tail-contrast"}
         What detection scores.  ``"tail"`` (default): the paper's ``D_w``, the mean tail
         share beyond ``b·σ`` (eq 26–27; lower = more marked).  ``"spread"`` (beyond the
         paper): the mean over usable intervals of ``w_m · (log σ_l − log σ_r)``, the log
@@ -241,9 +245,17 @@ class SpoaRobust(SPOA):
         thresholds ``b`` in ``thresholds`` (lower = more marked).  The scale embedding
         shrinks the whole labelled side, so the shares beyond every threshold fall; their
         mean weighs each vertex by how far past ``σ`` it lies instead of one cut at ``b``.
-        ``b`` itself takes no part in detection then.
+        ``b`` itself takes no part in detection then.  ``"tail-contrast"`` (beyond the
+        paper): as ``"tail-mean"``, less the same mean of the opposite tails' shares: the
+        members of the unlabelled side beyond ``b`` times the labelled side's deviation
+        (``d_r < −bσ_r`` where eq 26 counts ``d_r > bσ_l``, and the reverse), over the
+        intervals whose sides both have a deviation (lower = more marked).  The scale
+        embedding shrinks the labelled side's deviation, so the opposite tail grows as the
+        labelled one shrinks: one change read twice, while much of the roughness that moves
+        both tails of an interval alike cancels.
     thresholds : sequence of float
-        ``statistic="tail-mean"`` only: the values of ``b`` averaged, each in (0, 10];
+        ``statistic="tail-mean"`` or ``"tail-contrast"`` only: the values of ``b`` averaged,
+        each in (0, 10];
         default :data:`DEFAULT_THRESHOLDS`.
     refresh : int, 0..10
         ``"scale"`` only (beyond the paper): after shrinking the labelled sides against the
@@ -326,17 +338,20 @@ class SpoaRobust(SPOA):
             hold=bool(hold),
         )
         self.higher_is_marked = statistic == "spread"
-        if statistic == "tail-mean":
+        if statistic in MULTI_THRESHOLD:
             chosen = DEFAULT_THRESHOLDS if thresholds is _UNSET else thresholds
             self._params["thresholds"] = _thresholds(chosen)
         elif thresholds is not _UNSET:
-            raise ConfigError("spoa-robust: thresholds applies only to statistic='tail-mean'")
+            raise ConfigError(
+                "spoa-robust: thresholds applies only to statistic='tail-mean' or 'tail-contrast'"
+            )
 
     def ratios_by_orientation(self, prepared, keys) -> np.ndarray:
         if self._params["statistic"] == "tail":
             return super().ratios_by_orientation(prepared, keys)
-        if self._params["statistic"] == "tail-mean":
-            return self._tail_ratios(prepared, keys, self._params["thresholds"]).mean(axis=0)
+        if self._params["statistic"] in MULTI_THRESHOLD:
+            contrast = self._params["statistic"] == "tail-contrast"
+            return self._tail_ratios(prepared, keys, self._params["thresholds"], contrast).mean(axis=0)
         keys = list(keys)
         starts, w, key_of = self._concatenated_intervals(keys)
         out = np.full((len(keys), 2), np.nan)
