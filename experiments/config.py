@@ -11,6 +11,9 @@ Shape of a config::
     name: table2
     meshes: [bunny]                      # shipped names or file paths
     scheme: {name: spoa, t_deg: 1.4, b: 0.6, operator: mean}   # or schemes: [...]
+    # a setting may add readings: detection-only parameters scored on the same attacked meshes,
+    # each its own setting in the results, e.g. (spoa-robust, embedding scale)
+    #   scheme: {name: spoa-robust, statistic: tail-mean, readings: [{statistic: tail-contrast}]}
     keys: {correct: 1000, wrong: 1000, seed: 0}
     attacks:
       - {name: simplify, levels: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]}   # optional params: {...}
@@ -68,6 +71,12 @@ class SchemeSpec(BaseModel):
 
     model_config = ConfigDict(extra="allow")
     name: StrictStr
+    readings: list[dict[str, Any]] = Field(
+        default_factory=list,
+        description="more settings read from the same attacked meshes: each a dict of the "
+        "scheme's detection-only parameters (e.g. {statistic: tail-contrast}); the watermark "
+        "is embedded and attacked once and scored with every reading",
+    )
 
     @property
     def params(self) -> dict[str, Any]:
@@ -173,6 +182,9 @@ class ResolvedConfig(BaseModel):
     #: every parameter of each scheme as built, defaults included (a changed default changes
     #: the rows, so it must change the task ids)
     scheme_params: list[dict[str, Any]] = []
+    #: per setting, the index of the setting whose embedding it reads: itself, or for a reading
+    #: (``readings``) the setting it was listed under; empty = every setting embeds its own
+    embedded_by: list[int] = []
     attacks: list[ResolvedAttack]
 
     @property
@@ -346,7 +358,7 @@ def resolve_config(
             raise ConfigError("meshes: the same mesh is listed twice")
         if len(set(labels)) != len(labels):
             raise ConfigError(f"meshes: two meshes share a name ({labels}); rename a file")
-        schemes, scheme_params = [], []
+        schemes, scheme_params, embedded_by = [], [], []
         for index, spec in enumerate(config.scheme_specs):
             where = "scheme" if config.scheme is not None else f"schemes[{index}]"
             try:
@@ -355,8 +367,18 @@ def resolve_config(
                 raise ConfigError(f"{where} {spec.name!r}: {exc}") from None
             except MeshmarkError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
+            base = len(schemes)
             schemes.append({"name": scheme.name, **spec.params})
             scheme_params.append(dict(scheme.params))
+            embedded_by.append(base)
+            for r, reading in enumerate(spec.readings):
+                read = _reading_scheme(scheme, spec, reading, f"{where}.readings[{r}]")
+                if dict(read.params) in scheme_params[base:]:
+                    raise ConfigError(f"{where}.readings[{r}]: reads the watermark as the setting or an "
+                                      "earlier reading already does")
+                schemes.append({"name": scheme.name, **spec.params, **reading})
+                scheme_params.append(dict(read.params))
+                embedded_by.append(base)
         if len({json.dumps(s, sort_keys=True) for s in schemes}) != len(schemes):
             raise ConfigError("schemes: the same scheme setting is listed twice")
         attacks = []
@@ -385,8 +407,35 @@ def resolve_config(
         mesh_shipped=shipped,
         schemes=schemes,
         scheme_params=scheme_params,
+        embedded_by=embedded_by,
         attacks=attacks,
     )
+
+
+def _reading_scheme(scheme, spec: SchemeSpec, reading: dict[str, Any], where: str):
+    """The scheme of one entry of ``readings``: ``spec`` with ``reading``'s parameters, which must
+    all be ones that only detection reads (so the embedding, attacks and prepared meshes are
+    shared); raises ``ConfigError`` otherwise."""
+    from meshmark.schemes.base import get_scheme
+
+    allowed = scheme.detection_only_params
+    if not reading:
+        raise ConfigError(f"{where}: empty; give the detection parameters to change, e.g. {{statistic: ...}}")
+    changed = sorted(set(reading) - allowed)
+    if changed:
+        can = f"only {', '.join(sorted(allowed))}" if allowed else "none in this setting"
+        raise ConfigError(
+            f"{where}: {', '.join(changed)} would change the embedding; a reading may set "
+            f"detection-only parameters ({spec.name}: {can}); list another scheme setting instead"
+        )
+    try:
+        read = get_scheme(spec.name, **{**spec.params, **reading})
+    except MeshmarkError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    embedding = {k: v for k, v in scheme.params.items() if k not in allowed}
+    if {k: v for k, v in read.params.items() if k not in allowed} != embedding:  # pragma: no cover
+        raise ConfigError(f"{where}: the reading changes the embedding of {spec.name}")
+    return read
 
 
 def level_text(level: Any) -> str:

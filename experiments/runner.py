@@ -8,6 +8,12 @@ A run is split into tasks:
 * an *original* task: one mesh × scheme setting × attack level × block of wrong keys on
   the attacked original (all wrong keys in one task for a deterministic attack).
 
+A setting's ``readings`` (detection-only parameters, see :mod:`experiments.config`) are not
+tasks of their own: the tasks of the setting they read score every attacked mesh with each
+of them too, so a reading's rows are those of a run that listed it as its own setting,
+without embedding or attacking again (``embed_ratio``, the embed report's own reading, is
+the embedding setting's).
+
 Each finished task's rows are written to their own shard file under
 ``results/<name>/shards/`` (temp file + ``os.replace``, so a shard is either complete or
 absent).  Shard names carry a hash of everything that determines their rows, so a
@@ -188,8 +194,18 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
         mesh = {"mesh_label": label, "mesh_path": path, "mesh_index": m, "mesh_shipped": shipped}
         fingerprint = {"mesh_sha256": _file_digest(path), "meshmark": meshmark.__version__,
                        "harness": HARNESS_VERSION}
+        embedded_by = resolved.embedded_by or list(range(len(resolved.schemes)))
         for s, scheme in enumerate(resolved.schemes):
+            if embedded_by[s] != s:  # a reading: scored inside the tasks of the setting it reads
+                continue
             setting = {"scheme": scheme, "setting": setting_label(scheme), "setting_index": s}
+            readings = [
+                {"scheme": other, "setting": setting_label(other), "setting_index": r,
+                 "scheme_params": resolved.scheme_params[r]}
+                for r, other in enumerate(resolved.schemes) if r != s and embedded_by[r] == s
+            ]
+            if readings:  # only then: the tasks (and ids) of a config without readings are unchanged
+                setting["readings"] = readings
             # the parameters as built, defaults included: a changed default is a new experiment
             built = {**fingerprint, "scheme_params": resolved.scheme_params[s]}
             for block in _blocks(keys.correct, correct_block):

@@ -148,11 +148,14 @@ def fact_columns(facts: dict, mesh: Mesh) -> dict[str, Any]:
 
 
 # ---- scoring ---------------------------------------------------------------------------------
-def score_keys(scheme, mesh: Mesh, keys: Sequence[str], n_reference: int) -> tuple[list[dict], dict]:
+def score_keys(
+    scheme, mesh: Mesh, keys: Sequence[str], n_reference: int, prepared: Any = None
+) -> tuple[list[dict], dict]:
     """Ratio, oriented raw score, z-score and p-value of every key on one suspect mesh.
 
     All keys and the ``n_reference`` reference keys are scored in one call of
     :meth:`Scheme.detect_many`: each key's result is what :meth:`Scheme.detect` gives it.
+    ``prepared``: the mesh as ``scheme.prepare`` makes it, if already made.
 
     Returns
     -------
@@ -161,7 +164,8 @@ def score_keys(scheme, mesh: Mesh, keys: Sequence[str], n_reference: int) -> tup
         ``orientation``, ``detect_error``) and facts about the null
         (``null_mean``, ``null_std``, ``n_reference``).
     """
-    prepared = scheme.prepare(mesh)
+    if prepared is None:
+        prepared = scheme.prepare(mesh)
     null = {"null_mean": math.nan, "null_std": math.nan, "n_reference": 0}
     error = ""
     if n_reference > 0:
@@ -220,6 +224,32 @@ def _scheme(task: dict):
     return get_scheme(spec.pop("name"), **spec)
 
 
+def _readers(task: dict, scheme) -> list[tuple[dict, Any]]:
+    """(row base, scheme) of every setting that scores this task's attacked meshes: the task's
+    own setting, then its readings."""
+    readers = [({**_base_row(task), "scheme_params": _scheme_params_json(scheme)}, scheme)]
+    for reading in task.get("readings", []):
+        read = _scheme(reading)
+        readers.append(({**_base_row({**task, **reading}), "scheme_params": _scheme_params_json(read)}, read))
+    return readers
+
+
+def _score_readers(
+    readers: list[tuple[dict, Any]], mesh: Mesh, keys: Sequence[str], n_reference: int
+) -> list[tuple[dict, list, float]]:
+    """Every reader's scores of ``keys`` on ``mesh``, prepared once (readings differ only in
+    what detection reads); with each reader's detection time, the preparation included."""
+    start = time.perf_counter()
+    prepared = readers[0][1].prepare(mesh)
+    t_prepare = time.perf_counter() - start
+    out = []
+    for base, scheme in readers:
+        start = time.perf_counter()
+        scores, _ = score_keys(scheme, mesh, keys, n_reference, prepared=prepared)
+        out.append((base, scores, t_prepare + time.perf_counter() - start))
+    return out
+
+
 def _scheme_params_json(scheme) -> str:
     return json.dumps(scheme.params, sort_keys=True, default=str)
 
@@ -275,10 +305,9 @@ def run_correct_task(task: dict) -> list[dict]:
     """
     import_plugins(task.get("plugins", []))
     scheme = _scheme(task)
-    params_json = _scheme_params_json(scheme)
+    readers = _readers(task, scheme)
     original = task_mesh(task)
     seed, n_correct, n_wrong = task["seed"], task["n_correct"], task["n_wrong"]
-    base = {**_base_row(task), "scheme_params": params_json}
     rows: list[dict] = []
     n_levels = sum(len(a["levels"]) for a in task["attacks"])
     for i in task["keys"]:
@@ -307,18 +336,18 @@ def run_correct_task(task: dict) -> list[dict]:
                 t_attack = time.perf_counter() - start
                 entries = [("correct", i, key, {})]
                 entries += [("wrong-marked", j, wrong_key(seed, j), {}) for j in paired]
-                start = time.perf_counter()
-                scores, _ = score_keys(scheme, attacked, [e[2] for e in entries], task["n_reference"])
-                t_detect = time.perf_counter() - start
-                shares = {
-                    "embed": t_embed / (n_levels * rows_per_mesh),
-                    "attack": t_attack / rows_per_mesh,
-                    "detect": t_detect / rows_per_mesh,
-                }
-                rows += _trial_rows(
-                    base, attack, level_index, level, label, attack_seed,
-                    fact_columns(facts, attacked), entries, scores, shares, embed,
-                )
+                facts_row = fact_columns(facts, attacked)
+                for base, scores, t_detect in _score_readers(readers, attacked, [e[2] for e in entries],
+                                                             task["n_reference"]):
+                    shares = {
+                        "embed": t_embed / (n_levels * rows_per_mesh),
+                        "attack": t_attack / rows_per_mesh,
+                        "detect": t_detect / rows_per_mesh,
+                    }
+                    rows += _trial_rows(
+                        base, attack, level_index, level, label, attack_seed,
+                        facts_row, entries, scores, shares, embed,
+                    )
     return rows
 
 
@@ -326,12 +355,11 @@ def run_original_task(task: dict) -> list[dict]:
     """Wrong keys ``task['keys']`` on the attacked original mesh at one attack level."""
     import_plugins(task.get("plugins", []))
     scheme = _scheme(task)
-    params_json = _scheme_params_json(scheme)
+    readers = _readers(task, scheme)
     original = task_mesh(task)
     seed = task["seed"]
     attack = task["attack"]
     level, label, level_index = task["level"], task["level_label"], task["level_index"]
-    base = {**_base_row(task), "scheme_params": params_json}
     keys = [(j, wrong_key(seed, j)) for j in task["keys"]]
     if attack["deterministic"]:
         groups = [(derive_seed(seed, "original", attack["name"], label), keys)]
@@ -343,14 +371,14 @@ def run_original_task(task: dict) -> list[dict]:
         attacked, facts = apply_attack(original, attack["name"], level, attack_seed, attack["params"])
         t_attack = time.perf_counter() - start
         entries = [("wrong-original", j, key, {}) for j, key in group]
-        start = time.perf_counter()
-        scores, _ = score_keys(scheme, attacked, [key for _, key in group], task["n_reference"])
-        t_detect = time.perf_counter() - start
-        shares = {"embed": 0.0, "attack": t_attack / len(group), "detect": t_detect / len(group)}
-        rows += _trial_rows(
-            base, attack, level_index, level, label, attack_seed,
-            fact_columns(facts, attacked), entries, scores, shares, None,
-        )
+        facts_row = fact_columns(facts, attacked)
+        for base, scores, t_detect in _score_readers(readers, attacked, [key for _, key in group],
+                                                     task["n_reference"]):
+            shares = {"embed": 0.0, "attack": t_attack / len(group), "detect": t_detect / len(group)}
+            rows += _trial_rows(
+                base, attack, level_index, level, label, attack_seed,
+                facts_row, entries, scores, shares, None,
+            )
     return rows
 
 

@@ -138,6 +138,18 @@ def read_trials(out: Path) -> pd.DataFrame:
         ({"detector": {"n_reference": 5}}, r"detector\.n_reference: must be 0 .* or at least 16"),
         ({"executor": {"kind": "threads"}}, r"executor\.kind"),
         ({"name": "../escape"}, r"name: must be letters"),
+        ({"scheme": {"name": "spoa-robust", "readings": [{"t_deg": 0.5}]}},
+         r"scheme\.readings\[0\]: t_deg would change the embedding.*only b, statistic, thresholds"),
+        ({"scheme": {"name": "spoa", "readings": [{"b": 0.5}]}},
+         r"scheme\.readings\[0\]: b would change the embedding.*none in this setting"),
+        ({"scheme": {"name": "spoa-robust", "embedding": "cut", "readings": [{"b": 0.5}]}},
+         r"b would change the embedding"),
+        ({"scheme": {"name": "spoa-robust", "readings": [{}]}}, r"scheme\.readings\[0\]: empty"),
+        ({"scheme": {"name": "spoa-robust", "readings": [{"statistic": "tail-mean"}, {"b": 0.3}]}},
+         r"scheme\.readings\[1\]: reads the watermark as the setting"),
+        ({"scheme": {"name": "spoa-robust", "readings": [{"statistic": "nope"}]}},
+         r"scheme\.readings\[0\]: spoa-robust: statistic must be one of"),
+        ({"scheme": {"name": "spoa-robust", "readings": "tail"}}, r"scheme\.readings"),
     ],
 )
 def test_invalid_configs_fail_before_any_work_with_one_line_naming_the_file(tmp_path, overrides, message):
@@ -477,6 +489,52 @@ def test_local_workers_exit_when_the_run_is_killed(tmp_path):
         for pid in [int(p.name.split("-")[1]) for p in tmp_path.glob("worker-*")]:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
+
+
+def _schemes_config(tmp_path: Path, name: str, schemes: list, **overrides) -> Path:
+    import yaml
+
+    path = write_config(tmp_path, name=name, **overrides)
+    config = yaml.safe_load(path.read_text())
+    del config["scheme"]
+    config["schemes"] = schemes
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+    return path
+
+
+def test_readings_give_the_rows_of_separate_settings_without_embedding_again(tmp_path, monkeypatch):
+    common = {"meshes": ["bunny-small"], "keys": {"correct": 4, "wrong": 4, "seed": 1},
+              "attacks": [{"name": "simplify", "levels": [0.0, 0.3]}]}
+    base = {"name": "spoa-robust", "statistic": "tail-mean"}
+    readings = [{"statistic": "tail-contrast"}, {"statistic": "tail", "b": 0.5}]
+    read = write_config(tmp_path, name="read", scheme={**base, "readings": readings}, **common)
+    separate = _schemes_config(tmp_path, "separate", [base, *({**base, **r} for r in readings)], **common)
+    resolved = resolve_config(read)
+    assert resolved.embedded_by == [0, 0, 0] and len(resolved.schemes) == 3
+    alone = plan_tasks(resolve_config(write_config(tmp_path, name="alone", scheme=base, **common)))
+    assert [t["id"] for t in alone] == [t["id"] for t in plan_tasks(resolve_config(  # no readings: same ids
+        write_config(tmp_path, name="alone2", scheme=base, **common)))]
+    assert len(plan_tasks(resolved)) == len(alone)  # readings add no tasks
+    assert not {t["id"] for t in plan_tasks(resolved)} & {t["id"] for t in alone}
+
+    from meshmark.schemes.spoa_robust import SpoaRobust
+
+    embeds = []
+    original_embed = SpoaRobust.embed
+    monkeypatch.setattr(SpoaRobust, "embed", lambda self, mesh, key: embeds.append(key) or
+                        original_embed(self, mesh, key))
+    quiet_run(read, tmp_path / "out-read")
+    n_read = len(embeds)
+    quiet_run(separate, tmp_path / "out-separate")
+    assert n_read > 0 and len(embeds) - n_read == 3 * n_read  # each setting embeds its own
+    a, b = read_trials(tmp_path / "out-read"), read_trials(tmp_path / "out-separate")
+    assert sorted(a["setting"].unique()) == sorted(b["setting"].unique())
+    assert a["setting_index"].nunique() == 3
+    # the embed report reads with the setting's own b: only that column tells the b reading apart
+    assert compare_trials(a.drop(columns="embed_ratio"), b.drop(columns="embed_ratio"))
+    same_b = a["setting_index"] < 2
+    assert a.loc[same_b, "embed_ratio"].equals(b.loc[same_b, "embed_ratio"])
+    assert not np.allclose(a.loc[~same_b, "embed_ratio"], b.loc[~same_b, "embed_ratio"])
 
 
 def test_several_settings_give_a_comparison_table_and_figure(tmp_path):

@@ -127,6 +127,16 @@ class Scheme(ABC):
         """A copy of the scheme's parameters."""
         return dict(self._params)
 
+    @property
+    def detection_only_params(self) -> frozenset[str]:
+        """Parameters that only detection reads, in this setting.
+
+        Two settings that differ only in these embed the same watermark and prepare a
+        suspect mesh alike, so a harness may embed once and read the marked meshes with
+        both.  None by default.
+        """
+        return frozenset()
+
     @abstractmethod
     def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         """Return the watermarked mesh (same faces, count and order) and a report."""

@@ -346,6 +346,12 @@ class SpoaRobust(SPOA):
                 "spoa-robust: thresholds applies only to statistic='tail-mean' or 'tail-contrast'"
             )
 
+    @property
+    def detection_only_params(self) -> frozenset[str]:
+        """With ``embedding="scale"``, ``b``, ``statistic`` and ``thresholds`` (the shrink does not
+        read ``b``; the cut does)."""
+        return frozenset(_DETECTION_ONLY) if self._params["embedding"] == "scale" else frozenset()
+
     def ratios_by_orientation(self, prepared, keys) -> np.ndarray:
         if self._params["statistic"] == "tail":
             return super().ratios_by_orientation(prepared, keys)
@@ -472,7 +478,7 @@ class SpoaRobust(SPOA):
         the mean SNR of the paper's ``spoa`` with the same keys; returns the amount and that
         target.  Cached per mesh and parameters."""
         cache = _MESH_AMOUNTS.setdefault(mesh, {})
-        embedding = {k: v for k, v in self._params.items() if k not in _DETECTION_ONLY}
+        embedding = {k: v for k, v in self._params.items() if k not in self.detection_only_params}
         settings = (MESH_SNR_KEYS, repr(sorted(embedding.items())))
         if settings in cache:
             return cache[settings]
