@@ -428,12 +428,11 @@ def test_detect_many_keeps_the_other_keys_when_one_finds_nothing(spoa_marked):
         scheme.detect(marked, "blind-key-000001", n_reference=32)
 
 
-def _spread_by_hand(scheme, mesh, key, flip=False):
-    """Mean over usable intervals of w·(log σ_l − log σ_r), one interval after the other (eq 17–18)."""
+def _usable_intervals_by_hand(scheme, mesh, key, flip=False):
+    """(label, members' d_r, σ_l, σ_r) of each usable interval, one after the other (eq 17–18)."""
     prepared = scheme.prepare(mesh)
     theta, d = prepared.theta_sorted[int(flip)], prepared.d_sorted[int(flip)]
     starts, w = scheme.intervals(key)
-    values = []
     for start, label in zip(starts, w, strict=True):
         inside = d[(theta >= start) & (theta < start + scheme.t)]
         neg, pos = inside[inside < 0], inside[inside > 0]
@@ -441,8 +440,13 @@ def _spread_by_hand(scheme, mesh, key, flip=False):
             continue
         sigma_l = np.sqrt(np.sum(neg**2) / (neg.size - 1))  # eq 17
         sigma_r = np.sqrt(np.sum(pos**2) / (pos.size - 1))  # eq 18
-        values.append(label * (np.log(sigma_l) - np.log(sigma_r)))
-    return float(np.mean(values))
+        yield label, inside, sigma_l, sigma_r
+
+
+def _spread_by_hand(scheme, mesh, key, flip=False):
+    """Mean over usable intervals of w·(log σ_l − log σ_r)."""
+    intervals = _usable_intervals_by_hand(scheme, mesh, key, flip)
+    return float(np.mean([label * (np.log(s_l) - np.log(s_r)) for label, _, s_l, s_r in intervals]))
 
 
 def test_spread_statistic_equals_the_per_interval_reading_and_detects(small_bunny):
@@ -488,20 +492,12 @@ def test_tail_mean_statistic_is_the_mean_of_the_per_threshold_ratios_and_detects
 
 def _contrast_by_hand(scheme, mesh, key, flip=False):
     """Mean over thresholds and usable intervals of the labelled tail's share less the opposite
-    tail's, one interval after the other (eq 17–18 and 26, both sides)."""
-    prepared = scheme.prepare(mesh)
-    theta, d = prepared.theta_sorted[int(flip)], prepared.d_sorted[int(flip)]
-    starts, w = scheme.intervals(key)
+    tail's (eq 26, both sides)."""
+    intervals = list(_usable_intervals_by_hand(scheme, mesh, key, flip))
     per_threshold = []
     for b in scheme.params["thresholds"]:
         values = []
-        for start, label in zip(starts, w, strict=True):
-            inside = d[(theta >= start) & (theta < start + scheme.t)]
-            neg, pos = inside[inside < 0], inside[inside > 0]
-            if inside.size < scheme.params["min_interval_vertices"] or neg.size < 2 or pos.size < 2:
-                continue
-            sigma_l = np.sqrt(np.sum(neg**2) / (neg.size - 1))  # eq 17
-            sigma_r = np.sqrt(np.sum(pos**2) / (pos.size - 1))  # eq 18
+        for label, inside, sigma_l, sigma_r in intervals:
             upper, lower = np.sum(inside > b * sigma_l), np.sum(inside < -b * sigma_r)  # eq 26's two tails
             labelled, opposite = (upper, lower) if label > 0 else (lower, upper)
             values.append((labelled - opposite) / inside.size)
