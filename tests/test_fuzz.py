@@ -60,7 +60,8 @@ from meshmark.io import load, save
 from meshmark.limits import LimitExceededError, Limits, MeshLimitError
 from meshmark.mesh import Mesh
 
-#: seconds and bytes one load may take on these (tiny, or sparse) inputs
+#: seconds and bytes one load may take on these (tiny, or sparse) inputs; the seconds are the
+#: process's CPU time, so that a loaded machine does not fail a load that is not slow itself
 TIME_BUDGET = 2.0
 MEMORY_BUDGET = 200 * 2**20
 
@@ -89,7 +90,7 @@ def check_load(path: Path, **kwargs) -> Mesh | MeshFormatError | InvalidMeshErro
         tracemalloc.reset_peak()
     else:
         tracemalloc.start()
-    started = time.perf_counter()
+    started = time.process_time()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -97,13 +98,13 @@ def check_load(path: Path, **kwargs) -> Mesh | MeshFormatError | InvalidMeshErro
         except (MeshFormatError, InvalidMeshError) as exc:
             outcome = exc
         finally:
-            elapsed = time.perf_counter() - started
+            elapsed = time.process_time() - started
             peak = tracemalloc.get_traced_memory()[1]
             if not tracing:
                 tracemalloc.stop()
     # A warning is a bug too: under ``-W error`` it would turn into an exception.
     assert not caught, f"{path.name}: load warned: {caught[0].category.__name__}: {caught[0].message}"
-    assert elapsed < TIME_BUDGET, f"{path.name}: load took {elapsed:.2f} s"
+    assert elapsed < TIME_BUDGET, f"{path.name}: load took {elapsed:.2f} s of CPU"
     assert peak < MEMORY_BUDGET, f"{path.name}: load peaked at {peak / 2**20:.0f} MiB"
     if isinstance(outcome, Mesh):
         V, F = outcome.vertices, outcome.faces
