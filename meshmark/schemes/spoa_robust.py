@@ -46,6 +46,9 @@ decimation (README, "Beyond the paper"):
     instead of ``D_w`` at b = 0.3: lower EERs at 50–70 % on all four meshes in a 100-key scan,
     and on the Horse with 1,000 keys at every level; 70 % against wrong-marked keys 0.014 →
     0.011, still above 1e-2 (``configs/robust-heat-mesh-snr-tail-mean-horse.yaml``).
+  - ``statistic="tail-contrast"`` (detection only) subtracts the opposite tails' shares, which
+    grow as the labelled side's deviation shrinks: on the Horse with 1,000 keys, 70 % against
+    wrong-marked keys at 4.0e-3 (``configs/robust-heat-mesh-snr-tail-contrast-horse.yaml``).
 
 * ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
   cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
