@@ -557,6 +557,37 @@ def test_spoa_mesh_is_calibrated_once_per_mesh_and_setting(fresh_bunny, monkeypa
     assert len(calls) == 12
 
 
+def test_spoa_mesh_margin_aims_the_reference_keys_above_the_faithful_mean(fresh_bunny):
+    references = [f"spoa-mesh-reference-{i}" for i in range(4)]
+    faithful = np.array([get_scheme("spoa").embed(fresh_bunny, key)[1].snr_db for key in references])
+    plain = [_mesh_snr_scheme(refresh=2).embed(fresh_bunny, key)[1] for key in references]
+    assert "snr_margin_db" not in _mesh_snr_scheme(refresh=2, snr_margin_db=0).params  # as without
+    assert _mesh_snr_scheme(refresh=2, snr_margin_db=0).embed(fresh_bunny, "k")[1].details["amount"] == \
+        plain[0].details["amount"]
+    fixed = [_mesh_snr_scheme(refresh=2, snr_margin_db=0.5).embed(fresh_bunny, key)[1] for key in references]
+    assert np.mean([r.snr_db for r in fixed]) == pytest.approx(faithful.mean() + 0.5, abs=1e-6)
+    assert fixed[0].details["snr_margin_db"] == 0.5
+    assert fixed[0].details["amount"] < plain[0].details["amount"]
+    auto_scheme = _mesh_snr_scheme(refresh=2, snr_margin_db="auto")
+    auto = [auto_scheme.embed(fresh_bunny, key)[1] for key in references]
+    difference = np.array([r.snr_db for r in plain]) - faithful
+    expected = 2.0 * np.std(difference, ddof=1) / 2.0  # two standard errors of a mean of 4
+    assert auto[0].details["snr_margin_db"] == pytest.approx(expected, rel=1e-6) and expected > 0.05
+    assert np.mean([r.snr_db for r in auto]) == pytest.approx(faithful.mean() + expected, abs=1e-6)
+    assert auto[0].details["snr_target_db"] == pytest.approx(faithful.mean() + expected, abs=1e-9)
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    ({"snr_db": "spoa", "snr_margin_db": 0.3}, "applies only to snr_db='spoa-mesh'"),
+    ({"snr_db": "spoa-mesh", "snr_margin_db": -0.1}, r"number of dB in \[0, 10\] or 'auto'"),
+    ({"snr_db": "spoa-mesh", "snr_margin_db": "big"}, r"number of dB in \[0, 10\] or 'auto'"),
+    ({"snr_db": "spoa-mesh", "snr_margin_db": True}, r"number of dB in \[0, 10\] or 'auto'"),
+])
+def test_spoa_mesh_margin_is_checked(params, message):
+    with pytest.raises(ConfigError, match=message):
+        get_scheme("spoa-robust", **params)
+
+
 def test_spoa_mesh_is_checked():
     with pytest.raises(ConfigError, match="snr_db applies only"):
         get_scheme("spoa-robust", embedding="cut", snr_db="spoa-mesh")

@@ -104,6 +104,9 @@ SNR_MATCHES = ("spoa", "spoa-mesh")
 #: ``snr_db="spoa-mesh"``: reference keys whose mean faithful SNR sets one amount of marking per mesh
 MESH_SNR_KEYS = 32
 
+#: ``snr_margin_db="auto"``: the margin in standard errors of the reference keys' mean SNR difference
+AUTO_MARGIN_ERRORS = 2.0
+
 #: mesh -> {scheme parameters: (amount, target)}: a sweep makes a scheme per task but loads each
 #: mesh once per process, so the calibration is kept with the mesh
 _MESH_AMOUNTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -236,6 +239,13 @@ class SpoaRobust(SPOA):
         the corrections that a key's budget allows differs from key to key, and so does its
         detection ratio.
         None: use ``strength``.
+    snr_margin_db : float or "auto"
+        ``snr_db="spoa-mesh"`` only (beyond the paper): aim the reference keys' mean SNR this
+        many dB above the faithful scheme's (0, the default: equal).  Matched on 32 keys, the
+        mean of other keys lands within the estimate's error of the faithful mean, on either
+        side.  ``"auto"``: :data:`AUTO_MARGIN_ERRORS` standard errors of the reference keys'
+        mean SNR difference to the faithful scheme (at the amount without margin), so that
+        the mean of other keys is no lower with about 98 % confidence.
     statistic : {"tail", "spread", "tail-mean", "tail-contrast"}
         What detection scores.  ``"tail"`` (default): the paper's ``D_w``, the mean tail
         share beyond ``b·σ`` (eq 26–27; lower = more marked).  ``"spread"`` (beyond the
@@ -296,6 +306,7 @@ class SpoaRobust(SPOA):
         max_strength: float = 1.0,
         hold: bool = False,
         thresholds=_UNSET,
+        snr_margin_db=_UNSET,
         **params,
     ) -> None:
         if statistic not in STATISTICS:
@@ -348,6 +359,19 @@ class SpoaRobust(SPOA):
             raise ConfigError(
                 "spoa-robust: thresholds applies only to statistic='tail-mean' or 'tail-contrast'"
             )
+        if snr_margin_db is not _UNSET:
+            self._set_margin(snr_margin_db)
+
+    def _set_margin(self, margin) -> None:
+        """Check ``snr_margin_db`` and keep it (only when not 0: settings without a margin keep
+        their parameters, so stored results stay valid)."""
+        if self._params["snr_db"] != "spoa-mesh":
+            raise ConfigError("spoa-robust: snr_margin_db applies only to snr_db='spoa-mesh'")
+        if margin != "auto" and not (_is_number(margin) and 0 <= margin <= 10):
+            raise ConfigError(f"spoa-robust: snr_margin_db must be a number of dB in [0, 10] or 'auto', "
+                              f"got {margin!r}")
+        if margin != 0:
+            self._params["snr_margin_db"] = margin if margin == "auto" else float(margin)
 
     @property
     def detection_only_params(self) -> frozenset[str]:
@@ -475,11 +499,11 @@ class SpoaRobust(SPOA):
             V = new
         return V, strength, corrections, moved, frame, target
 
-    def _mesh_amount(self, mesh: Mesh, op) -> tuple[float, float]:
+    def _mesh_amount(self, mesh: Mesh, op) -> tuple[float, float, float]:
         """``snr_db="spoa-mesh"``: one amount of marking for every key on ``mesh``, chosen so that
         the mean SNR (eq 30, in dB) of :data:`MESH_SNR_KEYS` reference keys marked by it equals
-        the mean SNR of the paper's ``spoa`` with the same keys; returns the amount and that
-        target.  Cached per mesh and parameters."""
+        the mean SNR of the paper's ``spoa`` with the same keys, plus ``snr_margin_db``; returns
+        the amount, that target and the margin.  Cached per mesh and parameters."""
         cache = _MESH_AMOUNTS.setdefault(mesh, {})
         embedding = {k: v for k, v in self._params.items() if k not in self.detection_only_params}
         settings = (MESH_SNR_KEYS, repr(sorted(embedding.items())))
@@ -488,14 +512,15 @@ class SpoaRobust(SPOA):
         top_strength, refresh = self._params["max_strength"], self._params["refresh"]
         signal = float(np.sum(mesh.vertices * mesh.vertices))
         keys = [f"spoa-mesh-reference-{i}" for i in range(MESH_SNR_KEYS)]
-        target = float(np.mean([self._faithful_snr(mesh, key) for key in keys]))
+        faithful = np.array([self._faithful_snr(mesh, key) for key in keys])
+        target = float(np.mean(faithful))
         stages = [self._stages(mesh, op, *self.intervals(key), lambda full: top_strength) for key in keys]
         marked = [next(stage)[0] for stage in stages]
         # the shrink is linear in strength: its displacement energy per unit strength²
         units = [float(np.sum((V - mesh.vertices) ** 2)) / top_strength**2 for V in marked]
         segments: list[list[tuple[float, float, float]]] = [[] for _ in keys]
 
-        def mean_snr(amount: float) -> float:
+        def key_snrs(amount: float) -> np.ndarray:
             energies = []
             for unit, steps in zip(units, segments, strict=True):
                 if amount <= top_strength:
@@ -505,25 +530,41 @@ class SpoaRobust(SPOA):
                 a, b, c = steps[k - 1]
                 x = amount - top_strength - (k - 1)
                 energies.append(a * x * x + b * x + c)
-            return float(np.mean(10.0 * np.log10(signal / np.asarray(energies))))  # eq 30
+            return 10.0 * np.log10(signal / np.asarray(energies))  # eq 30
 
-        # corrections only as far as the budget reaches (each costs a solve per reference key)
+        def mean_snr(amount: float) -> float:
+            return float(np.mean(key_snrs(amount)))
+
         done = 0
-        while done < refresh and mean_snr(top_strength + done) >= target:
-            for i, stage in enumerate(stages):
-                new = next(stage)[0]
-                segments[i].append(_energy_along(marked[i] - mesh.vertices, new - marked[i]))
-                marked[i] = new
-            done += 1
-        amount = top_strength + done
-        if mean_snr(amount) < target:  # else the budget is not spent, as with snr_db="spoa"
-            low, high = 0.0, amount
-            for _ in range(60):
-                middle = 0.5 * (low + high)
-                low, high = (middle, high) if mean_snr(middle) >= target else (low, middle)
-            amount = low
-        cache[settings] = amount, target
-        return amount, target
+
+        def solve(goal: float) -> float:
+            nonlocal done
+            # corrections only as far as the budget reaches (each costs a solve per reference key)
+            while done < refresh and mean_snr(top_strength + done) >= goal:
+                for i, stage in enumerate(stages):
+                    new = next(stage)[0]
+                    segments[i].append(_energy_along(marked[i] - mesh.vertices, new - marked[i]))
+                    marked[i] = new
+                done += 1
+            amount = top_strength + done
+            if mean_snr(amount) < goal:  # else the budget is not spent, as with snr_db="spoa"
+                low, high = 0.0, amount
+                for _ in range(60):
+                    middle = 0.5 * (low + high)
+                    low, high = (middle, high) if mean_snr(middle) >= goal else (low, middle)
+                amount = low
+            return amount
+
+        amount = solve(target)
+        margin = self._params.get("snr_margin_db", 0.0)
+        if margin == "auto":  # the standard error of the reference keys' mean SNR difference
+            difference = key_snrs(amount) - faithful
+            margin = AUTO_MARGIN_ERRORS * float(np.std(difference, ddof=1)) / math.sqrt(len(keys))
+        if margin:
+            target += margin
+            amount = solve(target)  # less marking: the stages made so far suffice
+        cache[settings] = amount, target, float(margin)
+        return amount, target, float(margin)
 
     def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         p = self._params
@@ -534,9 +575,9 @@ class SpoaRobust(SPOA):
                 f"not {p['operator']!r}"
             )
         starts, w = self.intervals(key)
-        amount = None
+        amount, margin = None, None
         if p["snr_db"] == "spoa-mesh":
-            amount, target = self._mesh_amount(mesh, op)
+            amount, target, margin = self._mesh_amount(mesh, op)
             V, strength, corrections, moved, frame = self._marked_by_amount(mesh, op, starts, w, amount)
         else:
             V, strength, corrections, moved, frame, target = self._marked_by_budget(mesh, op, key, starts, w)
@@ -552,6 +593,8 @@ class SpoaRobust(SPOA):
             "refresh_corrections": corrections,
             "amount": amount,
         }
+        if margin is not None:
+            details["snr_margin_db"] = margin
         report = make_report(
             self, mesh, marked, iterations=1 + corrections, ratio=float(np.nanmean(per_interval)),
             converged=True, centre=frame.centre, details=details,
