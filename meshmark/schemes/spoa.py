@@ -186,15 +186,18 @@ def _in_prefix_order(lo: np.ndarray, hi: np.ndarray, n: int, orientation: int):
 
 
 def _tail_count(prepared, orientation: int, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray, members,
-                upper: np.ndarray, sigma: np.ndarray, b: float) -> np.ndarray:
+                tail: tuple, b: float) -> np.ndarray:
     """Members (or their weight) of each range ``lo:hi`` of ``orientation`` in a tail of eq 26:
-    ``d_r > bσ`` where ``upper``, else ``d_r < −bσ``.  ``members``: ``(rows, d_r)`` of every
-    member, to compare directly, or None to ask the range counter."""
-    thr = b * sigma
+    ``d_r > bσ`` where ``upper``, else ``d_r < −bσ``; ``tail = (upper, σ)`` per range.
+    ``members``: ``(rows, d_r, upper, σ)`` of every member, to compare directly, or None to
+    ask the range counter."""
     if members is not None:
-        rows, seg = members
-        hit = np.where(upper[rows], seg > thr[rows], seg < -thr[rows])  # eq 26
+        rows, seg, upper_rows, sigma_rows = members
+        thr = b * sigma_rows
+        hit = np.where(upper_rows, seg > thr, seg < -thr)  # eq 26
         return np.bincount(rows, weights=hit, minlength=lo.size)
+    upper, sigma = tail
+    thr = b * sigma
     counter = prepared.counter
     # upper: #(d_r > bσ) = N − #(d_r ≤ bσ); lower: #(d_r < −bσ)   (eq 26)
     q = np.where(
@@ -654,14 +657,15 @@ class SPOA(Scheme):
             n_int = np.bincount(k_use, minlength=len(keys))
             direct = (not weighted and prepared._counter is None
                       and cnt_u.sum() * len(thresholds) * len(tails) <= DIRECT_COUNT_FACTOR * theta.size)
-            members = None
+            members = [None] * len(tails)
             if direct:  # few keys: compare each member, cheaper than building the range counter
                 rows, positions = _range_members(lo_u, cnt_u)
-                members = rows, prepared.d_sorted[o][positions]
+                seg = prepared.d_sorted[o][positions]
+                members = [(rows, seg, upper[rows], sigma[rows]) for upper, sigma in tails]
             for t, b in enumerate(thresholds):
-                tail = _tail_count(prepared, o, lo_u, hi_u, mass, members, *tails[0], b)
+                tail = _tail_count(prepared, o, lo_u, hi_u, mass, members[0], tails[0], b)
                 if contrast:
-                    tail = tail - _tail_count(prepared, o, lo_u, hi_u, mass, members, *tails[1], b)
+                    tail = tail - _tail_count(prepared, o, lo_u, hi_u, mass, members[1], tails[1], b)
                 ratio = tail / mass  # eq 26 (shares of weight when weighted)
                 with np.errstate(invalid="ignore", divide="ignore"):
                     out[t, :, o] = np.bincount(k_use, weights=ratio, minlength=len(keys)) / n_int  # eq 27
