@@ -183,8 +183,8 @@ class ResolvedConfig(BaseModel):
     #: the rows, so it must change the task ids)
     scheme_params: list[dict[str, Any]] = []
     #: per setting, the index of the setting whose embedding it reads: itself, or for a reading
-    #: (``readings``) the setting it was listed under; empty = every setting embeds its own
-    embedded_by: list[int] = []
+    #: (``readings``) the setting it was listed under
+    embedded_by: list[int]
     attacks: list[ResolvedAttack]
 
     @property

@@ -194,7 +194,7 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
         mesh = {"mesh_label": label, "mesh_path": path, "mesh_index": m, "mesh_shipped": shipped}
         fingerprint = {"mesh_sha256": _file_digest(path), "meshmark": meshmark.__version__,
                        "harness": HARNESS_VERSION}
-        embedded_by = resolved.embedded_by or list(range(len(resolved.schemes)))
+        embedded_by = resolved.embedded_by
         for s, scheme in enumerate(resolved.schemes):
             if embedded_by[s] != s:  # a reading: scored inside the tasks of the setting it reads
                 continue
