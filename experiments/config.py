@@ -71,6 +71,12 @@ class SchemeSpec(BaseModel):
 
     model_config = ConfigDict(extra="allow")
     name: StrictStr
+    label: StrictStr | None = Field(
+        None,
+        min_length=1,
+        description="the setting's name in tables and figures (a reading's label adds its "
+        "parameters); by default the scheme name and the parameters the config gives",
+    )
     readings: list[dict[str, Any]] = Field(
         default_factory=list,
         description="more settings read from the same attacked meshes: each a dict of the "
@@ -185,11 +191,23 @@ class ResolvedConfig(BaseModel):
     #: per setting, the index of the setting whose embedding it reads: itself, or for a reading
     #: (``readings``) the setting it was listed under
     embedded_by: list[int]
+    #: per setting, its name in the results (``SchemeSpec.label`` or :func:`setting_label`)
+    labels: list[str] = []
     attacks: list[ResolvedAttack]
+
+    def label(self, index: int) -> str:
+        """The results' name of setting ``index``."""
+        return self.labels[index] if self.labels else setting_label(self.schemes[index])
 
     @property
     def name(self) -> str:
         return self.config.name
+
+
+def setting_label(scheme: dict[str, Any]) -> str:
+    """A short label of a scheme setting: its name and the parameters the config gives."""
+    params = " ".join(f"{k}={v}" for k, v in scheme.items() if k != "name")
+    return f"{scheme['name']} {params}".strip()
 
 
 def _fail(path: Path, message: str) -> ConfigError:
@@ -358,7 +376,7 @@ def resolve_config(
             raise ConfigError("meshes: the same mesh is listed twice")
         if len(set(labels)) != len(labels):
             raise ConfigError(f"meshes: two meshes share a name ({labels}); rename a file")
-        schemes, scheme_params, embedded_by = [], [], []
+        schemes, scheme_params, embedded_by, setting_labels = [], [], [], []
         for index, spec in enumerate(config.scheme_specs):
             where = "scheme" if config.scheme is not None else f"schemes[{index}]"
             try:
@@ -371,6 +389,7 @@ def resolve_config(
             schemes.append({"name": scheme.name, **spec.params})
             scheme_params.append(dict(scheme.params))
             embedded_by.append(base)
+            setting_labels.append(spec.label or setting_label(schemes[-1]))
             for r, reading in enumerate(spec.readings):
                 read = _reading_scheme(scheme, spec, reading, f"{where}.readings[{r}]")
                 if dict(read.params) in scheme_params[base:]:
@@ -379,8 +398,14 @@ def resolve_config(
                 schemes.append({"name": scheme.name, **spec.params, **reading})
                 scheme_params.append(dict(read.params))
                 embedded_by.append(base)
+                setting_labels.append(setting_label(schemes[-1]) if spec.label is None else
+                                      setting_label({"name": spec.label, **reading}))
         if len({json.dumps(s, sort_keys=True) for s in schemes}) != len(schemes):
             raise ConfigError("schemes: the same scheme setting is listed twice")
+        for index, label in enumerate(setting_labels):
+            if label in setting_labels[:index]:
+                raise ConfigError(f"schemes: two settings are both labelled {label!r}; give each "
+                                  "its own label")
         attacks = []
         for index, spec in enumerate(config.attacks):
             try:
@@ -408,6 +433,7 @@ def resolve_config(
         schemes=schemes,
         scheme_params=scheme_params,
         embedded_by=embedded_by,
+        labels=setting_labels,
         attacks=attacks,
     )
 

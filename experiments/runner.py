@@ -53,7 +53,7 @@ import pandas as pd
 from meshmark.errors import ConfigError
 
 from . import tables
-from .config import ResolvedConfig, import_plugins, level_text, resolve_config
+from .config import ResolvedConfig, import_plugins, level_text, resolve_config, setting_label
 from .executors import EXECUTOR_KINDS, run_tasks
 from .trials import KINDS, TIME_COLUMNS, run_task
 
@@ -153,12 +153,6 @@ def _file_digest(path: str) -> str:
     return digest.hexdigest()[:16]
 
 
-def setting_label(scheme: dict[str, Any]) -> str:
-    """A short label of a scheme setting: its name and the parameters the config gives."""
-    params = " ".join(f"{k}={v}" for k, v in scheme.items() if k != "name")
-    return f"{scheme['name']} {params}".strip()
-
-
 def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
     """All tasks of a run, heavy (correct-key) tasks first.  Each has a unique ``id``."""
     import meshmark
@@ -198,9 +192,9 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
         for s, scheme in enumerate(resolved.schemes):
             if embedded_by[s] != s:  # a reading: scored inside the tasks of the setting it reads
                 continue
-            setting = {"scheme": scheme, "setting": setting_label(scheme), "setting_index": s}
+            setting = {"scheme": scheme, "setting": resolved.label(s), "setting_index": s}
             readings = [
-                {"scheme": other, "setting": setting_label(other), "setting_index": r,
+                {"scheme": other, "setting": resolved.label(r), "setting_index": r,
                  "scheme_params": resolved.scheme_params[r]}
                 for r, other in enumerate(resolved.schemes) if r != s and embedded_by[r] == s
             ]

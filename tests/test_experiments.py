@@ -150,6 +150,14 @@ def read_trials(out: Path) -> pd.DataFrame:
         ({"scheme": {"name": "spoa-robust", "readings": [{"statistic": "nope"}]}},
          r"scheme\.readings\[0\]: spoa-robust: statistic must be one of"),
         ({"scheme": {"name": "spoa-robust", "readings": "tail"}}, r"scheme\.readings"),
+        ({"scheme": {"name": "fake-exp", "label": ""}}, r"scheme\.label: .*at least 1 character"),
+        ({"scheme": {"name": "fake-exp", "label": 3}}, r"scheme\.label: .*string"),
+        ({"scheme": None, "schemes": [{"name": "fake-exp", "label": "a"},
+                                      {"name": "fake-exp", "bump": 0.5, "label": "a"}]},
+         r"schemes: two settings are both labelled 'a'"),
+        ({"scheme": None, "schemes": [{"name": "fake-exp", "bump": 0.5},
+                                      {"name": "fake-exp", "label": "fake-exp bump=0.5"}]},
+         r"schemes: two settings are both labelled 'fake-exp bump=0.5'"),
     ],
 )
 def test_invalid_configs_fail_before_any_work_with_one_line_naming_the_file(tmp_path, overrides, message):
@@ -535,6 +543,24 @@ def test_readings_give_the_rows_of_separate_settings_without_embedding_again(tmp
     same_b = a["setting_index"] < 2
     assert a.loc[same_b, "embed_ratio"].equals(b.loc[same_b, "embed_ratio"])
     assert not np.allclose(a.loc[~same_b, "embed_ratio"], b.loc[~same_b, "embed_ratio"])
+
+
+def test_a_label_names_the_setting_and_its_readings_without_changing_the_rows(tmp_path):
+    common = {"meshes": ["bunny-small"], "keys": {"correct": 3, "wrong": 3, "seed": 1},
+              "attacks": [{"name": "simplify", "levels": [0.0, 0.3]}]}
+    base = {"name": "spoa-robust", "statistic": "tail-mean", "readings": [{"statistic": "tail"}]}
+    plain = write_config(tmp_path, name="plain", scheme=base, **common)
+    named = write_config(tmp_path, name="named", scheme={**base, "label": "robust"}, **common)
+    assert resolve_config(plain).labels == ["spoa-robust statistic=tail-mean", "spoa-robust statistic=tail"]
+    assert resolve_config(named).labels == ["robust", "robust statistic=tail"]
+    assert "label" not in resolve_config(named).schemes[0]  # not a scheme parameter
+    quiet_run(plain, tmp_path / "out-plain")
+    quiet_run(named, tmp_path / "out-named")
+    a, b = read_trials(tmp_path / "out-plain"), read_trials(tmp_path / "out-named")
+    assert list(dict.fromkeys(b["setting"])) == ["robust", "robust statistic=tail"]
+    assert compare_trials(a.drop(columns="setting"), b.drop(columns="setting"))
+    table = (tmp_path / "out-named" / "table.md").read_text()
+    assert "| robust statistic=tail |" in table
 
 
 def test_several_settings_give_a_comparison_table_and_figure(tmp_path):
