@@ -50,9 +50,9 @@ decimation (README, "Beyond the paper"):
     grow as the labelled side's deviation shrinks: on the Horse with 1,000 keys, 70 % against
     wrong-marked keys at 4.0e-3 (``configs/robust-heat-mesh-snr-tail-contrast-horse.yaml``).
   - ``snr_margin_db="auto"`` aims the reference keys' mean SNR two standard errors above the
-    faithful mean.  With ``tail-contrast`` the Horse and the Dino then meet the whole goal
-    under the full protocol, at +0.55 / +0.21 dB against the faithful scheme on the same keys
-    (``configs/robust-heat-mesh-snr-margin-{horse,dino}.yaml``); the Foot and the Bunny have
+    faithful mean.  With ``tail-contrast`` the Horse, the Dino and the Foot then meet the whole
+    goal under the full protocol, at +0.55 / +0.21 / +0.43 dB against the faithful scheme on the
+    same keys (``configs/robust-heat-mesh-snr-margin-{horse,dino,foot}.yaml``); the Bunny has
     not run it.
 
 * ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
