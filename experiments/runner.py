@@ -58,7 +58,7 @@ from .executors import EXECUTOR_KINDS, run_tasks
 from .trials import KINDS, TIME_COLUMNS, run_task
 
 #: bump when a change in this harness changes the rows of a task (invalidates old shards)
-HARNESS_VERSION = 1
+HARNESS_VERSION = 2  # 2: rows carry ``bit_error_rate``
 #: attacked meshes per task when ``keys.per_task`` is not given
 WORK_PER_TASK = 120
 LOCK_NAME = ".lock"

@@ -9,7 +9,9 @@ oriented; ``z``: the calibrated z-score), the table gives
 * ``eer_emp_*_lo`` / ``_hi``: its exact (Clopper–Pearson) 95 % interval,
 * ``eer_gauss_*``: the Gaussian-fit EER of eq 33 (corrected orientation),
 
-never one in the other's column.  SNR is eq 30 as written (``snr_db``) and, clearly
+never one in the other's column.  ``ber_mean_c`` / ``_wm`` / ``_wo``: the mean bit error rate of
+the correct and wrong keys, for schemes whose watermark is a string of bits (NaN otherwise).
+SNR is eq 30 as written (``snr_db``) and, clearly
 labelled, twice that (``snr_db_x2_paper_scale``: the paper's figures look like
 20·log10 of the energy ratio; see the README).
 
@@ -101,6 +103,8 @@ def summarise(trials: pd.DataFrame, paper: str | None = None) -> pd.DataFrame:
             part = by_kind.get(kind, empty)
             row[f"ratio_mean_{short}"] = _mean(part["ratio"])
             row[f"ratio_std_{short}"] = _std(part["ratio"])
+            # schemes that carry bits (cho-*): the mean bit error rate; NaN for zero-bit schemes
+            row[f"ber_mean_{short}"] = _mean(part["bit_error_rate"]) if "bit_error_rate" in part else math.nan
         row["snr_db"] = _mean(correct["snr_db"])  # eq 30 as written
         row["snr_db_x2_paper_scale"] = 2.0 * row["snr_db"]
         row["centred_snr_db"] = _mean(correct["centred_snr_db"])
@@ -163,6 +167,7 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
     if paper:
         lines += ["", f"Paper: {PAPER_TABLES.get(paper, paper)} (another mesh; wrong-key kind not stated)."]
     settings_vary = table["setting"].nunique() > 1 if len(table) else False
+    with_bits = "ber_mean_c" in table and bool(np.isfinite(table["ber_mean_c"]).any())
     for kind, short in WRONG_KINDS.items():
         what = (
             "wrong keys on the attacked mesh watermarked with another key"
@@ -172,7 +177,8 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
         lines += ["", f"## H0 = {kind}: {what}", ""]
         header = ["mesh", *(["setting"] if settings_vary else []), "attack", "level", "n H1/H0",
                   "EER emp (D_w) [95% CI]", "EER Gauss (D_w)", "EER emp (z)", "EER Gauss (z)",
-                  "D_w H1 / H0", "SNR eq30 dB", "SNR ×2 dB", "vertices"]
+                  "D_w H1 / H0", *(["BER H1 / H0"] if with_bits else []), "SNR eq30 dB", "SNR ×2 dB",
+                  "vertices"]
         if paper:
             header += ["paper EER", "paper SNR dB"]
         lines.append("| " + " | ".join(header) + " |")
@@ -188,6 +194,8 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
                      format_eer(row[f"eer_emp_z_{short}"], n),
                      format_gauss(row[f"eer_gauss_z_{short}"]),
                      f"{_num(row['ratio_mean_c'], 3)} / {_num(row[f'ratio_mean_{short}'], 3)}",
+                     *([f"{_num(row['ber_mean_c'], 3)} / {_num(row[f'ber_mean_{short}'], 3)}"]
+                       if with_bits else []),
                      _num(row["snr_db"]), _num(row["snr_db_x2_paper_scale"]),
                      _num(row["vertices_mean"], 0)]
             if paper:
@@ -247,6 +255,34 @@ def compare_settings(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     return eer, distortion
 
 
+def compare_bit_errors(table: pd.DataFrame) -> pd.DataFrame:
+    """The mean bit error rate of the correct key per attack level, median over meshes, for the
+    settings whose watermark is a string of bits: one row per attack and level, one column
+    per such setting (none if no setting carries bits).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> t = pd.DataFrame({"mesh": ["a", "b", "a"], "setting": ["cho", "cho", "spoa"],
+    ...                   "attack": ["x"] * 3, "level": ["0.1"] * 3,
+    ...                   "ber_mean_c": [0.1, 0.3, float("nan")]})
+    >>> compare_bit_errors(t).to_dict("records")
+    [{'attack': 'x', 'level': '0.1', 'cho': 0.2}]
+    """
+    if "ber_mean_c" not in table:
+        return pd.DataFrame(columns=["attack", "level"])
+    carrying = [s for s in dict.fromkeys(table["setting"])
+                if np.isfinite(table.loc[table["setting"] == s, "ber_mean_c"]).any()]
+    rows = []
+    for (attack, level), part in table.groupby(["attack", "level"], sort=False):
+        row: dict[str, Any] = {"attack": attack, "level": level}
+        for setting in carrying:
+            values = _finite(part.loc[part["setting"] == setting, "ber_mean_c"])
+            row[setting] = float(np.median(values)) if values.size else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["attack", "level", *carrying])
+
+
 def compare_markdown(table: pd.DataFrame, title: str = "") -> str:
     """Markdown of :func:`compare_settings`: the EER grid, then the distortion of each setting."""
     eer, distortion = compare_settings(table)
@@ -266,4 +302,13 @@ def compare_markdown(table: pd.DataFrame, title: str = "") -> str:
     for _, row in distortion.iterrows():
         lines.append(f"| {row['setting']} | {row['mesh']} | {_num(row['snr_db'])} | "
                      f"{_num(row['centred_snr_db'])} | {row['rms_displacement']:.2e} |")
+    bit_errors = compare_bit_errors(table)
+    carrying = [c for c in bit_errors.columns if c not in ("attack", "level")]
+    if carrying:
+        lines += ["", "Bit error rate of the correct key (mean over keys, median over meshes), for the "
+                  "schemes whose watermark is a string of bits:", "",
+                  "| attack | level | " + " | ".join(carrying) + " |", "|---|---|" + "---|" * len(carrying)]
+        for _, row in bit_errors.iterrows():
+            lines.append(f"| {row['attack']} | {row['level']} | "
+                         + " | ".join(_num(row[c], 3) for c in carrying) + " |")
     return "\n".join(lines) + "\n"

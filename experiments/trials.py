@@ -161,11 +161,13 @@ def score_keys(
     -------
     (list of dict, dict)
         One dict per key (``ratio``, ``raw_score``, ``zscore``, ``p_value``,
-        ``orientation``, ``detect_error``) and facts about the null
-        (``null_mean``, ``null_std``, ``n_reference``).
+        ``orientation``, ``detect_error``, ``bit_error_rate``: NaN for a zero-bit scheme) and
+        facts about the null (``null_mean``, ``null_std``, ``n_reference``).
     """
     if prepared is None:
         prepared = scheme.prepare(mesh)
+    rates = scheme.bit_error_rates(prepared, list(keys))  # None: a zero-bit scheme
+    bit_errors = [math.nan] * len(keys) if rates is None else [float(x) for x in rates]
     null = {"null_mean": math.nan, "null_std": math.nan, "n_reference": 0}
     error = ""
     if n_reference > 0:
@@ -187,8 +189,9 @@ def score_keys(
                     "p_value": r.p_value,
                     "orientation": r.orientation,
                     "detect_error": "",
+                    "bit_error_rate": ber,
                 }
-                for r in results
+                for r, ber in zip(results, bit_errors, strict=True)
             ], null
     sign = 1.0 if scheme.higher_is_marked else -1.0
     ratios, orientation = scheme.best_orientation(prepared, list(keys))
@@ -200,8 +203,9 @@ def score_keys(
             "p_value": math.nan,
             "orientation": "+z" if orient == 0 else "-z",
             "detect_error": error,
+            "bit_error_rate": ber,
         }
-        for ratio, orient in zip(ratios, orientation, strict=True)
+        for ratio, orient, ber in zip(ratios, orientation, bit_errors, strict=True)
     ]
     return out, null
 

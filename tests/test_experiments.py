@@ -30,6 +30,7 @@ from experiments.config import resolve_config
 from experiments.paper import TABLE1_DINO, TABLE2_FOOT_EER, paper_values
 from experiments.plots import redraw
 from experiments.runner import RunLock, compare_trials, plan_tasks, run
+from experiments.trials import correct_key
 from meshmark.errors import ConfigError
 from meshmark.keys import canonical_key, key_fingerprint
 from meshmark.metrics import centred_snr_db, snr_db
@@ -587,3 +588,40 @@ def test_several_settings_give_a_comparison_table_and_figure(tmp_path):
     weak, strong = [c for c in eer.columns if c.endswith(" wo")]
     assert (eer[strong] < eer[weak]).all()  # a bump of 0.5 separates better than 0.05
     assert len(distortion) == 2 and np.isfinite(distortion["snr_db"]).all()
+
+
+def test_schemes_that_carry_bits_give_their_bit_error_rate_per_trial_and_in_the_tables(tmp_path):
+    path = _schemes_config(
+        tmp_path, "bits", [{"name": "cho-1"}, {"name": "spoa"}], meshes=["bunny-small"],
+        keys={"correct": 4, "wrong": 6, "seed": 2},
+        attacks=[{"name": "none", "levels": [0]},
+                 {"name": "noise", "levels": [0.3], "params": {"mode": "amplitude"}}],
+    )
+    out = tmp_path / "out"
+    quiet_run(path, out)
+    trials = read_trials(out)
+    cho, spoa = trials[trials["scheme"] == "cho-1"], trials[trials["scheme"] == "spoa"]
+    assert spoa["bit_error_rate"].isna().all() and cho["bit_error_rate"].notna().all()
+    from meshmark import data
+    from meshmark.schemes import get_scheme
+
+    scheme, mesh = get_scheme("cho-1"), data.load("bunny-small")
+    correct = cho[(cho["key_kind"] == "correct") & (cho["attack"] == "none")].sort_values("key_index")
+    for i, row in zip(range(4), correct.itertuples(), strict=True):  # what the scheme reads, key by key
+        marked, _ = scheme.embed(mesh, correct_key(2, i))
+        assert row.bit_error_rate == scheme.bit_error_rate(scheme.prepare(marked), correct_key(2, i))
+    assert correct["bit_error_rate"].max() < 0.1
+    wrong = cho[cho["key_kind"] != "correct"]["bit_error_rate"]
+    assert 0.3 < wrong.mean() < 0.7  # a wrong key's bits match by chance
+    # score = (matching − other bits)/N with an abstaining bin 0, BER = (other + abstaining)/N: so
+    # score ≥ 1 − 2·BER, equal where every bin is read (without attack; noise makes some abstain)
+    assert (cho["ratio"] >= 1 - 2 * cho["bit_error_rate"] - 1e-12).all()
+    clean = cho["attack"] == "none"
+    assert np.allclose(cho.loc[clean, "ratio"], 1 - 2 * cho.loc[clean, "bit_error_rate"])
+    table = pd.read_csv(out / "table.csv")
+    assert table.loc[table["setting"] == "spoa", "ber_mean_c"].isna().all()
+    noisy = table[(table["setting"] == "cho-1") & (table["attack"] == "noise")].iloc[0]
+    noisy_correct = cho[(cho["attack"] == "noise") & (cho["key_kind"] == "correct")]
+    assert noisy["ber_mean_c"] == pytest.approx(noisy_correct["bit_error_rate"].mean())
+    assert "BER H1 / H0" in (out / "table.md").read_text()
+    assert "Bit error rate of the correct key" in (out / "compare.md").read_text()

@@ -157,6 +157,11 @@ class Scheme(ABC):
         """Scheme-specific facts about a prepared mesh (for reports)."""
         return {}
 
+    def bit_error_rates(self, prepared: Any, keys: Sequence[Key]) -> np.ndarray | None:
+        """Each key's bit error rate on a prepared mesh, for schemes whose watermark is a
+        string of bits (``cho-1``, ``cho-2``); None (the default) for zero-bit schemes."""
+        return None
+
     # ---- derived, shared by all schemes -------------------------------------------------
     def _orient(self, ratio: np.ndarray) -> np.ndarray:
         return ratio if self.higher_is_marked else -ratio

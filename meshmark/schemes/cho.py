@@ -262,6 +262,11 @@ class ChoScheme(Scheme):
             score = expected @ prepared.bits.astype(np.float64) / n_bins
         return np.column_stack([score, score])
 
+    def bit_error_rates(self, prepared: ChoPrepared, keys: Sequence[Key]) -> np.ndarray:
+        """:meth:`bit_error_rate` of each key (one comparison of every key's bits at once)."""
+        expected = np.array([self.key_bits(k) for k in keys], dtype=np.int8).reshape(len(keys), -1)
+        return np.mean(expected != prepared.bits, axis=1)
+
     def bit_error_rate(self, prepared: ChoPrepared, key: Key) -> float:
         """Share of the key's bits not read back (an abstaining bin counts as an error).
 
