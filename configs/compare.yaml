@@ -2,6 +2,9 @@
 # (Cho, Prost, Jung 2007, methods I and II) over the attack catalogue at its standard
 # levels, on the shipped meshes.  Distortion is roughly matched at ~60 dB (eq 30) on the
 # Bunny: spoa 60.4, spoa-robust 60.7, cho-1 (alpha 0.05) 63.5, cho-2 (alpha 0.3) 62.8 dB.
+# `spoa-robust heat` is the setting that meets issue 5's decimation goal under the full protocol
+# (configs/robust-heat-mesh-snr-margin-*.yaml): heat operator, t 0.5 deg, one amount of marking per
+# mesh at the faithful mean SNR plus a margin, read by tail-contrast.
 # remesh is left out here (15-20 s per call on the Bunny; see catalogue.yaml).
 # Cost: about 30 attack levels per correct key and scheme; `make compare KEYS=20` for a look.
 name: compare
@@ -11,6 +14,9 @@ schemes:
   - {name: spoa-robust}
   - {name: cho-1, alpha: 0.05}
   - {name: cho-2, alpha: 0.3}
+  - {name: spoa-robust, label: spoa-robust heat, operator: heat, operator_params: {scale: 0.002},
+     t_deg: 0.5, eps_deg: 0.5, refresh: 10, snr_db: spoa-mesh, snr_margin_db: auto,
+     statistic: tail-contrast}
 keys: {correct: 100, wrong: 100, seed: 0}
 attacks:
   - {name: none, levels: [0]}
