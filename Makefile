@@ -7,7 +7,7 @@ KEYS ?=
 WORKERS ?= 2
 KEYS_ARG := $(if $(KEYS),--keys $(KEYS),)
 
-.PHONY: install test test-slow lint bench drift reproduce-table1 reproduce-table2 smoke compare fuzz fuzz-atheris clean
+.PHONY: install test test-slow lint bench drift reproduce-table1 reproduce-table2 reproduce-robust smoke compare fuzz fuzz-atheris clean
 
 install: $(STAMP)
 
@@ -43,6 +43,9 @@ reproduce-table1: $(STAMP)
 
 reproduce-table2: $(STAMP)
 	$(VENV)/bin/meshmark run configs/table2.yaml --workers $(WORKERS) $(KEYS_ARG)
+
+reproduce-robust: $(STAMP)
+	$(VENV)/bin/meshmark run configs/robust-goal.yaml --workers $(WORKERS) $(KEYS_ARG)
 
 compare: $(STAMP)
 	$(VENV)/bin/meshmark run configs/compare.yaml --workers $(WORKERS) $(KEYS_ARG)
