@@ -50,10 +50,11 @@ decimation (README, "Beyond the paper"):
     grow as the labelled side's deviation shrinks: on the Horse with 1,000 keys, 70 % against
     wrong-marked keys at 4.0e-3 (``configs/robust-heat-mesh-snr-tail-contrast-horse.yaml``).
   - ``snr_margin_db="auto"`` aims the reference keys' mean SNR two standard errors above the
-    faithful mean.  With ``tail-contrast`` the Horse, the Dino and the Foot then meet the whole
-    goal under the full protocol, at +0.55 / +0.21 / +0.43 dB against the faithful scheme on the
-    same keys (``configs/robust-heat-mesh-snr-margin-{horse,dino,foot}.yaml``); the Bunny has
-    not run it.
+    faithful mean.  With ``tail-contrast`` all four shipped meshes then meet the whole goal
+    under the full protocol (``configs/robust-goal.yaml``; per mesh
+    ``configs/robust-heat-mesh-snr-margin-<mesh>.yaml``), at +0.24 / +0.43 / +0.21 / +0.56 dB
+    against the faithful scheme on the same keys (Bunny / Foot / Dino / Horse).  It is not the
+    default because it is slow (a calibration of about a minute per mesh, seconds per key).
 
 * ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
   cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
