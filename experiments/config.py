@@ -192,12 +192,8 @@ class ResolvedConfig(BaseModel):
     #: (``readings``) the setting it was listed under
     embedded_by: list[int]
     #: per setting, its name in the results (``SchemeSpec.label`` or :func:`setting_label`)
-    labels: list[str] = []
+    labels: list[str]
     attacks: list[ResolvedAttack]
-
-    def label(self, index: int) -> str:
-        """The results' name of setting ``index``."""
-        return self.labels[index] if self.labels else setting_label(self.schemes[index])
 
     @property
     def name(self) -> str:

@@ -192,9 +192,9 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
         for s, scheme in enumerate(resolved.schemes):
             if embedded_by[s] != s:  # a reading: scored inside the tasks of the setting it reads
                 continue
-            setting = {"scheme": scheme, "setting": resolved.label(s), "setting_index": s}
+            setting = {"scheme": scheme, "setting": resolved.labels[s], "setting_index": s}
             readings = [
-                {"scheme": other, "setting": resolved.label(r), "setting_index": r,
+                {"scheme": other, "setting": resolved.labels[r], "setting_index": r,
                  "scheme_params": resolved.scheme_params[r]}
                 for r, other in enumerate(resolved.schemes) if r != s and embedded_by[r] == s
             ]

@@ -255,17 +255,20 @@ class ChoScheme(Scheme):
         """Correlation of the extracted bits with each key's bits, in both columns (the
         norms do not depend on the sign of an axis); NaN if no bin can be read."""
         n_bins = self._params["n_bins"]
-        expected = np.array([self.key_bits(k) for k in keys], dtype=np.float64).reshape(len(keys), n_bins)
         if prepared.n_usable == 0:
             score = np.full(len(keys), np.nan)
         else:
-            score = expected @ prepared.bits.astype(np.float64) / n_bins
+            score = self._key_bit_matrix(keys).astype(np.float64) @ prepared.bits.astype(np.float64) / n_bins
         return np.column_stack([score, score])
+
+    def _key_bit_matrix(self, keys: Sequence[Key]) -> np.ndarray:
+        """The keys' bits as rows, shape (len(keys), n_bins), int8."""
+        bits = np.array([self.key_bits(k) for k in keys], dtype=np.int8)
+        return bits.reshape(len(keys), self._params["n_bins"])
 
     def bit_error_rates(self, prepared: ChoPrepared, keys: Sequence[Key]) -> np.ndarray:
         """:meth:`bit_error_rate` of each key (one comparison of every key's bits at once)."""
-        expected = np.array([self.key_bits(k) for k in keys], dtype=np.int8).reshape(len(keys), -1)
-        return np.mean(expected != prepared.bits, axis=1)
+        return np.mean(self._key_bit_matrix(keys) != prepared.bits, axis=1)
 
     def bit_error_rate(self, prepared: ChoPrepared, key: Key) -> float:
         """Share of the key's bits not read back (an abstaining bin counts as an error).
@@ -278,7 +281,7 @@ class ChoScheme(Scheme):
         >>> scheme.bit_error_rate(scheme.prepare(marked), "alice")
         0.0
         """
-        return float(np.mean(prepared.bits != self.key_bits(key)))
+        return float(self.bit_error_rates(prepared, [key])[0])
 
     # ---- embedding ------------------------------------------------------------------------------
     def _solve_exponents(
