@@ -206,6 +206,12 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
 
 
 # ---- several scheme settings side by side -------------------------------------------------------
+def _median_over_meshes(part: pd.DataFrame, setting: str, column: str) -> float:
+    """Median of ``column`` over the finite rows of ``setting`` in one attack level's table rows."""
+    values = _finite(part.loc[part["setting"] == setting, column])
+    return float(np.median(values)) if values.size else math.nan
+
+
 def compare_settings(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Scheme settings side by side: EER per attack level and distortion per setting.
 
@@ -240,10 +246,8 @@ def compare_settings(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     for (attack, level), part in table.groupby(["attack", "level"], sort=False):  # table order
         row: dict[str, Any] = {"attack": attack, "level": level, "meshes": int(part["mesh"].nunique())}
         for setting in settings:
-            mine = part[part["setting"] == setting]
             for short in ("wo", "wm"):
-                values = _finite(mine[f"eer_gauss_ratio_{short}"])
-                row[f"{setting} {short}"] = float(np.median(values)) if values.size else math.nan
+                row[f"{setting} {short}"] = _median_over_meshes(part, setting, f"eer_gauss_ratio_{short}")
         rows.append(row)
     eer = pd.DataFrame(rows)
     distortion = (
@@ -277,8 +281,7 @@ def compare_bit_errors(table: pd.DataFrame) -> pd.DataFrame:
     for (attack, level), part in table.groupby(["attack", "level"], sort=False):
         row: dict[str, Any] = {"attack": attack, "level": level}
         for setting in carrying:
-            values = _finite(part.loc[part["setting"] == setting, "ber_mean_c"])
-            row[setting] = float(np.median(values)) if values.size else math.nan
+            row[setting] = _median_over_meshes(part, setting, "ber_mean_c")
         rows.append(row)
     return pd.DataFrame(rows, columns=["attack", "level", *carrying])
 
