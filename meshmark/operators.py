@@ -26,6 +26,7 @@ True
 
 from __future__ import annotations
 
+import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 
@@ -46,13 +47,26 @@ def register_operator(name: str) -> Callable[[type], type]:
     return class_registrar(_OPERATORS, name)
 
 
+#: built-in operators registered by other modules, imported only when named: a default
+#: embedding (``mean``) then never loads scipy.spatial (~0.2 s of a command-line call)
+_BUILTIN_MODULES = {
+    "quadric": "surface_operators",
+    "bezier": "surface_operators",
+    "ball-mean": "ball_operators",
+    "ball-plane": "ball_operators",
+    "heat": "heat_operator",
+}
+
+
 def operator_names() -> list[str]:
-    _load_builtin()
+    for module in set(_BUILTIN_MODULES.values()):
+        _load_builtin(module)
     return sorted(_OPERATORS)
 
 
-def _load_builtin() -> None:
-    from . import ball_operators, heat_operator, surface_operators  # noqa: F401  (register their operators)
+def _load_builtin(module: str) -> None:
+    """Import a module of :data:`_BUILTIN_MODULES`, which registers its operators."""
+    importlib.import_module(f"{__package__}.{module}")
 
 
 def build_operator(name: str, vertices: np.ndarray, faces: np.ndarray, **params) -> NeighbourhoodOperator:
@@ -65,9 +79,10 @@ def build_operator(name: str, vertices: np.ndarray, faces: np.ndarray, **params)
     vertices, faces : arrays of the mesh (faces may be empty for ``knn``).
     **params : operator options (e.g. ``k`` for ``knn``).
     """
-    _load_builtin()
+    if name not in _OPERATORS and name in _BUILTIN_MODULES:
+        _load_builtin(_BUILTIN_MODULES[name])
     if name not in _OPERATORS:
-        raise ConfigError(f"unknown operator {name!r}; choose one of {', '.join(sorted(_OPERATORS))}")
+        raise ConfigError(f"unknown operator {name!r}; choose one of {', '.join(operator_names())}")
     try:
         return _OPERATORS[name](np.asarray(vertices, np.float64), np.asarray(faces), **params)
     except TypeError as exc:

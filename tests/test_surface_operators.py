@@ -83,6 +83,38 @@ def _random_quadric_patch(rng: np.random.Generator, n: int = 25):
 # --- registration and plumbing ------------------------------------------------------
 
 
+def test_every_lazily_registered_operator_is_registered_by_its_module():
+    import importlib
+
+    from meshmark import operators
+
+    for name, module in operators._BUILTIN_MODULES.items():
+        importlib.import_module(f"meshmark.{module}")
+        assert operators._OPERATORS[name].__module__ == f"meshmark.{module}", name
+    # and no registered operator is missing from the table or defined in operators.py
+    for name, cls in operators._OPERATORS.items():
+        assert name in operators._BUILTIN_MODULES or cls.__module__ == "meshmark.operators", name
+    # an unknown name lists every operator, the lazily registered ones too
+    V = np.random.default_rng(0).normal(size=(200, 3))
+    with pytest.raises(ConfigError, match="unknown operator 'nope'; choose one of ball-mean, .*quadric"):
+        build_operator("nope", V, np.zeros((0, 3), dtype=int))
+
+
+def test_a_default_embedding_loads_neither_scipy_spatial_nor_scipy_special():
+    """They cost ~0.35 s of a command-line call and the default ``mean`` operator needs neither."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys, meshmark\n"
+        "mesh = meshmark.data.load('bunny-small')\n"
+        "meshmark.embed(mesh, key='k', scheme='spoa')\n"
+        "print(sorted(m for m in ('scipy.spatial', 'scipy.special') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_registered_and_built(small):
     V, F, P = small
     assert set(SURFACE) <= set(operator_names())

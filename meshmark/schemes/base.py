@@ -17,7 +17,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.special import ndtr, ndtri
 
 from ..errors import ConfigError
 from ..keys import Key, canonical_key, reference_keys
@@ -256,6 +255,8 @@ class Scheme(ABC):
                 f"{getattr(mesh, 'name', '<mesh>')}: the reference keys found nothing to score on this "
                 "mesh (too few usable vertices for the scheme's parameters)"
             )
+        from scipy.special import ndtr, ndtri  # here: scipy.special costs ~0.15 s to import
+
         mean, std = float(null.mean()), float(null.std(ddof=1))
         threshold = float(ndtri(1.0 - p_fa))
         details = self.info(prepared)
