@@ -127,3 +127,31 @@ def test_the_ring_one_kernel_waits_for_large_meshes(small_bunny, monkeypatch):
     assert op._kernel is None  # below MeanOperator.compiled_min_vertices numpy's sort is faster
     monkeypatch.setattr(type(op), "compiled_min_vertices", 10)
     assert build_operator("mean", small_bunny.vertices, small_bunny.faces)._kernel is not None
+
+
+def test_the_compiled_membership_equals_numpys_at_the_edges(monkeypatch):
+    scheme = get_scheme("spoa", min_interval_vertices=3)
+    starts, w = scheme.intervals("edges")
+    rng = np.random.default_rng(5)
+    # interval starts and ends exactly, just below them, the poles, and NaN
+    special = np.concatenate([starts, starts + scheme.t, np.nextafter(starts, 0), np.nextafter(starts + scheme.t, 0),
+                              [0.0, np.pi, np.nan]])
+    theta = np.concatenate([rng.uniform(0, np.pi, 30_000), special])
+    d = rng.normal(size=theta.size)
+    d[::7] = 0.0
+    d[::11] = np.nan
+    valid = rng.random(theta.size) > 0.05
+    members = {}
+    for mode in ("never", "always"):
+        monkeypatch.setenv("MESHMARK_COMPILED", mode)
+        members[mode] = scheme._membership(theta, d, valid, starts, w)
+    assert np.array_equal(members["never"], members["always"])
+    assert members["always"].dtype == np.int64
+    assert (members["always"] >= 0).sum() > 20_000 and (members["always"] == -1).sum() > 1_000
+    # a sparse interval (fewer than min_interval_vertices) is dropped by both
+    sparse = np.where(np.arange(theta.size) % 500 == 0, theta, np.nan)
+    for mode in ("never", "always"):
+        monkeypatch.setenv("MESHMARK_COMPILED", mode)
+        members[mode] = scheme._membership(sparse, d, valid, starts, w)
+    assert np.array_equal(members["never"], members["always"])
+    assert (members["always"] == -1).mean() > 0.99

@@ -215,3 +215,39 @@ def cut_passes(
         r[i] = rm[k]
         H[i] = Hm[k]
     return passes, s_l, s_r
+
+
+
+@njit(cache=True, error_model="numpy")
+def membership(theta, d, valid, starts, w, t, table, min_count):
+    """:meth:`~meshmark.schemes.spoa.SPOA._membership` in two passes over the vertices: each
+    vertex's labelled interval (its cell of width ``t`` in ``table``, then the next start) and
+    the counts of negative and positive ``d`` per interval, then −1 outside usable intervals.
+    Branch-free where the outcome is random (a branch per vertex made it twice as slow)."""
+    n = theta.size
+    n_intervals = starts.size
+    n_cells = table.size - 1  # one entry per cell edge; θ/t is clipped to the last
+    bounds = np.empty(n_intervals + 2)  # bounds[j + 1] = starts[j]; −inf before, +inf after
+    bounds[0] = -np.inf
+    bounds[1:n_intervals + 1] = starts
+    bounds[n_intervals + 1] = np.inf
+    member = np.empty(n, dtype=np.int64)
+    tallies = np.zeros((n_intervals + 1, 3), dtype=np.int64)  # row j + 1: count, d < 0, d > 0
+    for i in range(n):
+        th, di = theta[i], d[i]
+        ok = valid[i] and np.isfinite(th) and np.isfinite(di)
+        x = th if ok else 0.0
+        row = table[min(int(x / t), n_cells)] + 1
+        row += bounds[row + 1] <= x
+        row = row if ok and x < bounds[row] + t else 0  # row 0: outside every interval
+        tallies[row, 0] += 1
+        tallies[row, 1] += di < 0
+        tallies[row, 2] += di > 0
+        member[i] = row - 1
+    for i in range(n):
+        j = member[i]
+        if j >= 0:
+            side = tallies[j + 1, 1] if w[j] > 0 else tallies[j + 1, 2]
+            if tallies[j + 1, 0] < min_count or side < 2:
+                member[i] = -1
+    return member

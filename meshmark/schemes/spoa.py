@@ -793,19 +793,28 @@ class SPOA(Scheme):
         Starts are more than ``t`` apart, so a cell holds at most one start and the
         answer is the table's entry or the next one (~5x faster than searchsorted).
         """
-        n_cells = int(math.pi / self.t) + 2
-        edges = np.arange(n_cells + 1) * self.t
-        kind = np.int32 if starts.size < np.iinfo(np.int32).max else np.int64  # 32 bits: less to move
-        table = (np.searchsorted(starts, edges, side="right") - 1).astype(kind)
+        table = self._interval_table(starts)
         padded = np.append(starts, np.inf)
-        cell = (theta / self.t).astype(kind)
-        np.minimum(cell, n_cells, out=cell)
+        cell = (theta / self.t).astype(table.dtype)
+        np.minimum(cell, table.size - 1, out=cell)
         j = table[cell]
         j += padded[j + 1] <= theta
         return j
 
+    def _interval_table(self, starts: np.ndarray) -> np.ndarray:
+        """The last start at or before each edge ``k·t`` of the cells (−1: none)."""
+        n_cells = int(math.pi / self.t) + 2
+        edges = np.arange(n_cells + 1) * self.t
+        kind = np.int32 if starts.size < np.iinfo(np.int32).max else np.int64  # 32 bits: less to move
+        return (np.searchsorted(starts, edges, side="right") - 1).astype(kind)
+
     def _membership(self, theta, d, valid, starts, w):
         """Interval index of each vertex: −1 outside labelled, usable intervals."""
+        if compiled.active(theta.size):  # the same indices, in two passes over the vertices
+            from ._cut_kernel import membership
+
+            return membership(theta, d, valid, starts, w, self.t, self._interval_table(starts),
+                              self._params["min_interval_vertices"])
         ok = valid & np.isfinite(theta) & np.isfinite(d)
         j = self._interval_lookup(starts, np.where(ok, theta, 0.0))
         inside = ok & (j >= 0)
