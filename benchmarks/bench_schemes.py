@@ -90,6 +90,25 @@ def fresh_process_embed(mesh: Mesh, repeat: int) -> float:
     return statistics.median(times)
 
 
+def command_line_times(mesh_path: Path, repeat: int) -> tuple[float, float]:
+    """Median wall times of ``meshmark embed`` and ``meshmark detect`` on the shipped Bunny, as an
+    asset owner runs them: a new process each, interpreter start and imports included."""
+    cli = Path(sys.executable).with_name("meshmark")
+    command = [str(cli)] if cli.exists() else [sys.executable, "-m", "experiments.cli"]
+    env = {k: v for k, v in os.environ.items() if k != "MESHMARK_COMPILED"}
+    embeds, detects = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(repeat):
+            marked = Path(tmp) / f"marked-{i}.ply"
+            calls = ((embeds, ["embed", str(mesh_path), str(marked)]), (detects, ["detect", str(marked)]))
+            for out, args in calls:
+                t0 = time.perf_counter()
+                subprocess.run([*command, *args, "--key", f"bench-cli-{i}"], env=env, check=True,
+                               capture_output=True)
+                out.append(time.perf_counter() - t0)
+    return statistics.median(embeds), statistics.median(detects)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=5)
@@ -145,6 +164,9 @@ def main() -> None:
         shown = "" if new_process != new_process else f"{new_process:.3f}"
         print(f"{mesh_name[-28:]:<28}{n:>9} {label:<11}{embed:>9.3f}{warm:>8.3f}{shown:>15}{raw:>10.3f}"
               f"{calibrated:>14.3f}{n_ref:>6}{passes:>7.0f}{snr:>8.2f}")
+    embed_cli, detect_cli = command_line_times(meshmark.data.path("bunny"), min(args.repeat, 5))
+    print(f"command line on the Bunny (a new process each, imports included): meshmark embed "
+          f"{embed_cli:.2f} s, meshmark detect {detect_cli:.2f} s")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB (medians of {args.repeat} runs; "
           "'detect' = prepare + one key's D_w, 'calibrated' = z-score against reference keys; "
