@@ -8,17 +8,20 @@ vertices, and which, once paid, makes the kernels faster from ~20k vertices.
 The environment variable ``MESHMARK_COMPILED`` chooses:
 
 * ``auto`` (the default): an embedding loads numba for meshes of :data:`MIN_VERTICES` or
-  more; while numba is loaded, the kernels run for meshes of :data:`LOADED_MIN_VERTICES`
-  or more (or from a kernel's own minimum, where it starts to pay).  Nothing else loads
-  numba, so a detection in a new process never pays for it.
+  more, and for meshes of :data:`LOADED_MIN_VERTICES` or more once this process has spent
+  :data:`LOAD_SECONDS` in numpy embeddings that the kernels would have run (the ski-rental
+  rule: a one-off embedding never pays for the load, a sweep or a loop pays it once, after
+  no more time than the load itself costs).  While numba is loaded, the kernels run for
+  meshes of :data:`LOADED_MIN_VERTICES` or more (or from a kernel's own minimum, where it
+  starts to pay).  Nothing else loads numba, so a detection in a new process never pays for it.
 * ``always`` / ``never``: as they say (``always`` at any size).
 
 Examples
 --------
 >>> mode() in MODES
 True
->>> MIN_VERTICES, LOADED_MIN_VERTICES
-(500000, 20000)
+>>> MIN_VERTICES, LOADED_MIN_VERTICES, LOAD_SECONDS
+(500000, 20000, 1.0)
 """
 
 from __future__ import annotations
@@ -35,6 +38,10 @@ MODES = ("auto", "always", "never")
 MIN_VERTICES = 500_000
 #: with numba loaded, kernels run on meshes this large (``auto``)
 LOADED_MIN_VERTICES = 20_000
+#: about what loading numba and the cached kernels costs a process (measured 0.4 + 0.3 + 0.3 s)
+LOAD_SECONDS = 1.0
+#: seconds this process has spent in numpy embeddings that the kernels would have run
+_numpy_seconds = 0.0
 
 
 def mode() -> str:
@@ -52,7 +59,17 @@ def wanted(n_vertices: int) -> bool:
         return False
     if chosen == "always" or n_vertices >= MIN_VERTICES:
         return available()
+    if n_vertices >= LOADED_MIN_VERTICES and _numpy_seconds >= LOAD_SECONDS and "numba" not in sys.modules:
+        return available()  # the process has spent the load's cost in numpy: load it now
     return active(n_vertices)
+
+
+def record_numpy(n_vertices: int, seconds: float) -> None:
+    """An embedding of ``n_vertices`` ran numpy where the kernels could have run: count its time
+    towards :data:`LOAD_SECONDS` (meshes below :data:`LOADED_MIN_VERTICES` do not count)."""
+    global _numpy_seconds
+    if n_vertices >= LOADED_MIN_VERTICES:
+        _numpy_seconds += float(seconds)
 
 
 def active(n_vertices: int, min_vertices: int = LOADED_MIN_VERTICES) -> bool:

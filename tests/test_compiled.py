@@ -50,6 +50,7 @@ def test_when_the_compiled_kernels_run(monkeypatch):
     monkeypatch.setattr(compiled, "available", lambda: loads.append(1) or True)  # stands for the import
     monkeypatch.setenv("MESHMARK_COMPILED", "auto")
     monkeypatch.delitem(sys.modules, "numba")
+    monkeypatch.setattr(compiled, "_numpy_seconds", 0.0)  # a process that has not embedded yet
     assert not compiled.active(compiled.MIN_VERTICES)  # never loads numba itself
     assert not compiled.wanted(compiled.MIN_VERTICES - 1)
     assert not loads
@@ -62,6 +63,30 @@ def test_when_the_compiled_kernels_run(monkeypatch):
     assert compiled.active(10) and compiled.wanted(10)
     monkeypatch.setenv("MESHMARK_COMPILED", "never")
     assert not compiled.active(10**7) and not compiled.wanted(10**7)
+
+
+def test_auto_loads_numba_once_the_numpy_embeddings_have_cost_as_much_as_loading_it(bunny, monkeypatch):
+    loads = []
+    monkeypatch.setattr(compiled, "available", lambda: loads.append(1) or True)  # stands for the import
+    monkeypatch.setenv("MESHMARK_COMPILED", "auto")
+    monkeypatch.delitem(sys.modules, "numba")
+    monkeypatch.setattr(compiled, "_numpy_seconds", 0.0)
+    n = compiled.LOADED_MIN_VERTICES
+    compiled.record_numpy(n - 1, 10 * compiled.LOAD_SECONDS)  # small meshes never count
+    assert not compiled.wanted(n) and not loads
+    compiled.record_numpy(n, 0.6 * compiled.LOAD_SECONDS)
+    assert not compiled.wanted(n) and not loads
+    compiled.record_numpy(n, 0.6 * compiled.LOAD_SECONDS)
+    assert not compiled.wanted(n - 1) and not loads  # too small to run the kernels
+    assert compiled.wanted(n) and loads == [1]
+    # a real numpy embedding counts its own time (here of the Bunny, above the minimum)
+    monkeypatch.setattr(compiled, "_numpy_seconds", 0.0)
+    monkeypatch.setattr(compiled, "available", lambda: False)  # numpy passes
+    get_scheme("spoa").embed(bunny, "counts")
+    assert 0 < compiled._numpy_seconds < 60
+    monkeypatch.setattr(compiled, "_numpy_seconds", 0.0)
+    get_scheme("spoa", operator="median").embed(bunny, "counts")  # not linear: no kernel to run
+    assert compiled._numpy_seconds == 0.0
 
 
 def test_the_median_operator_runs_the_numpy_passes(small_bunny, monkeypatch):
@@ -134,7 +159,8 @@ def test_the_compiled_membership_equals_numpys_at_the_edges(monkeypatch):
     starts, w = scheme.intervals("edges")
     rng = np.random.default_rng(5)
     # interval starts and ends exactly, just below them, the poles, and NaN
-    special = np.concatenate([starts, starts + scheme.t, np.nextafter(starts, 0), np.nextafter(starts + scheme.t, 0),
+    ends = starts + scheme.t
+    special = np.concatenate([starts, ends, np.nextafter(starts, 0), np.nextafter(ends, 0),
                               [0.0, np.pi, np.nan]])
     theta = np.concatenate([rng.uniform(0, np.pi, 30_000), special])
     d = rng.normal(size=theta.size)

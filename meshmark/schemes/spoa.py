@@ -26,6 +26,7 @@ Readings of the paper (README, "How meshmark reads the paper"):
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -673,6 +674,7 @@ class SPOA(Scheme):
 
     # ---- embedding (eq 20, G1/G2) -------------------------------------------------------
     def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+        started = time.perf_counter()
         p = self._params
         b, deposit, margin = p["b"], p["deposit"], p["margin"]
         starts, w = self.intervals(key)
@@ -745,6 +747,8 @@ class SPOA(Scheme):
             self, mesh, marked, iterations=passes, ratio=ratio, converged=converged,
             centre=anchor, details=details,
         )
+        if linear and not fast:
+            compiled.record_numpy(mesh.n_vertices, time.perf_counter() - started)
         return marked, report
 
     def _members(self, V: np.ndarray, F: np.ndarray, frame, op, starts: np.ndarray, w: np.ndarray):
