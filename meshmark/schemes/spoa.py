@@ -797,13 +797,18 @@ class SPOA(Scheme):
         Starts are more than ``t`` apart, so a cell holds at most one start and the
         answer is the table's entry or the next one (~5x faster than searchsorted).
         """
-        table = self._interval_table(starts)
-        padded = np.append(starts, np.inf)
+        return self._interval_rows(starts, theta)[0] - 1
+
+    def _interval_rows(self, starts: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_interval_lookup` plus one, as rows of ``bounds``: the starts between −inf and +inf
+        (``bounds[row] = starts[row − 1]``), returned too."""
+        table = self._interval_table(starts) + 1
+        bounds = np.concatenate(([-np.inf], starts, [np.inf]))
         cell = (theta / self.t).astype(table.dtype)
         np.minimum(cell, table.size - 1, out=cell)
-        j = table[cell]
-        j += padded[j + 1] <= theta
-        return j
+        row = table[cell]
+        row += bounds[row + 1] <= theta
+        return row, bounds
 
     def _interval_table(self, starts: np.ndarray) -> np.ndarray:
         """The last start at or before each edge ``k·t`` of the cells (−1: none)."""
@@ -820,15 +825,15 @@ class SPOA(Scheme):
             return membership(theta, d, valid, starts, w, self.t, self._interval_table(starts),
                               self._params["min_interval_vertices"])
         ok = valid & np.isfinite(theta) & np.isfinite(d)
-        j = self._interval_lookup(starts, np.where(ok, theta, 0.0))
-        inside = ok & (j >= 0)
-        jj = np.where(inside, j, 0)
-        inside &= theta < starts[jj] + self.t
+        x = np.where(ok, theta, 0.0)
+        row, bounds = self._interval_rows(starts, x)  # interval row − 1, if x is inside it
+        ok &= x < bounds[row] + self.t
+        row *= ok  # row 0: outside every interval
+        # one bincount over (row, sign of d) slots: counts of negative, zero, positive d
+        slot = 3 * row + 1
+        slot += d > 0  # d is finite wherever ok (NaN elsewhere, where H is undefined: row 0)
+        slot -= d < 0
         L = starts.size
-        # one bincount over (interval, sign of d) slots: counts of negative, zero, positive d
-        sign = np.sign(np.where(inside, d, 0.0)).astype(np.int64)  # d is NaN where H is undefined
-        slot = np.where(inside, 3 * jj + 1 + sign, 3 * L)
-        per_slot = np.bincount(slot, minlength=3 * L + 1)[: 3 * L].reshape(L, 3)
-        n_neg, n_pos = per_slot[:, 0], per_slot[:, 2]
-        usable = self._usable(per_slot.sum(axis=1), n_neg, n_pos, w)
-        return np.where(inside & usable[jj], jj, -1).astype(np.int64, copy=False)
+        per_slot = np.bincount(slot, minlength=3 * (L + 1)).reshape(L + 1, 3)[1:]
+        usable = self._usable(per_slot.sum(axis=1), per_slot[:, 0], per_slot[:, 2], w)
+        return np.where(np.concatenate(([False], usable))[row], row - 1, -1).astype(np.int64, copy=False)
