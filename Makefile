@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
-	@# compile the numba kernels (cut passes, ring-1 neighbourhood) once now: numba caches them
+	@# compile the numba kernels (cut passes, membership, ring-1 neighbourhood) once now: numba caches them
 	MESHMARK_COMPILED=always $(PY) -W ignore -c "import meshmark; meshmark.embed(meshmark.data.load('bunny-small'), key='compile-spoa-kernel', scheme='spoa')"
 	@touch $(STAMP)
 
