@@ -59,7 +59,7 @@ def wanted(n_vertices: int) -> bool:
         return False
     if chosen == "always" or n_vertices >= MIN_VERTICES:
         return available()
-    if n_vertices >= LOADED_MIN_VERTICES and _numpy_seconds >= LOAD_SECONDS and "numba" not in sys.modules:
+    if n_vertices >= LOADED_MIN_VERTICES and _numpy_seconds >= LOAD_SECONDS:
         return available()  # the process has spent the load's cost in numpy: load it now
     return active(n_vertices)
 

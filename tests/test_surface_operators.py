@@ -101,7 +101,7 @@ def test_every_lazily_registered_operator_is_registered_by_its_module():
 
 
 def test_a_default_embedding_loads_neither_scipy_spatial_nor_scipy_special():
-    """They cost ~0.35 s of a command-line call and the default ``mean`` operator needs neither."""
+    """They cost ~0.4 s of a command-line call and the default ``mean`` operator needs neither."""
     import subprocess
     import sys
 

@@ -1,6 +1,7 @@
-"""SPOA's cut passes (eq 16–20) compiled with numba: the same arithmetic as the numpy loop in
-:meth:`meshmark.schemes.spoa.SPOA.embed`, in the same order, so the watermark is the same bit
-for bit; each pass costs time in proportion to the vertices it moves, not to the mesh.
+"""SPOA's cut passes (eq 16–20) and each round's interval membership compiled with numba: the
+same arithmetic as the numpy loop in :meth:`meshmark.schemes.spoa.SPOA.embed`, in the same
+order, so the watermark is the same bit for bit; each pass costs time in proportion to the
+vertices it moves, not to the mesh.
 
 Imported only when an embedding uses it (numba takes ~0.4 s to import); the compiled code
 is cached on disk, next to this file, after the first use.
@@ -217,7 +218,6 @@ def cut_passes(
     return passes, s_l, s_r
 
 
-
 @njit(cache=True, error_model="numpy")
 def membership(theta, d, valid, starts, w, t, table, min_count):
     """:meth:`~meshmark.schemes.spoa.SPOA._membership` in two passes over the vertices: each
@@ -244,7 +244,7 @@ def membership(theta, d, valid, starts, w, t, table, min_count):
         tallies[row, 1] += di < 0
         tallies[row, 2] += di > 0
         member[i] = row - 1
-    for i in range(n):
+    for i in range(n):  # SPOA._usable: enough members, and two on the side that σ is taken from
         j = member[i]
         if j >= 0:
             side = tallies[j + 1, 1] if w[j] > 0 else tallies[j + 1, 2]
