@@ -219,25 +219,22 @@ def cut_passes(
 
 
 @njit(cache=True, error_model="numpy")
-def membership(theta, d, valid, starts, w, t, table, min_count):
+def membership(theta, d, valid, bounds, w, t, table, min_count):
     """:meth:`~meshmark.schemes.spoa.SPOA._membership` in two passes over the vertices: each
-    vertex's labelled interval (its cell of width ``t`` in ``table``, then the next start) and
-    the counts of negative and positive ``d`` per interval, then −1 outside usable intervals.
-    Branch-free where the outcome is random (a branch per vertex made it twice as slow)."""
+    vertex's labelled interval (its cell of width ``t`` in ``table``, then the next start; both
+    from ``SPOA._interval_bounds``) and the counts of negative and positive ``d`` per interval,
+    then −1 outside usable intervals.  Branch-free where the outcome is random (a branch per
+    vertex made it twice as slow)."""
     n = theta.size
-    n_intervals = starts.size
+    n_intervals = bounds.size - 2  # bounds[j + 1] = starts[j]; −inf before, +inf after
     n_cells = table.size - 1  # one entry per cell edge; θ/t is clipped to the last
-    bounds = np.empty(n_intervals + 2)  # bounds[j + 1] = starts[j]; −inf before, +inf after
-    bounds[0] = -np.inf
-    bounds[1:n_intervals + 1] = starts
-    bounds[n_intervals + 1] = np.inf
     member = np.empty(n, dtype=np.int64)
     tallies = np.zeros((n_intervals + 1, 3), dtype=np.int64)  # row j + 1: count, d < 0, d > 0
     for i in range(n):
         th, di = theta[i], d[i]
         ok = valid[i] and np.isfinite(th) and np.isfinite(di)
         x = th if ok else 0.0
-        row = table[min(int(x / t), n_cells)] + 1
+        row = table[min(int(x / t), n_cells)]
         row += bounds[row + 1] <= x
         row = row if ok and x < bounds[row] + t else 0  # row 0: outside every interval
         tallies[row, 0] += 1

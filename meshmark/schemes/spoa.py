@@ -800,30 +800,32 @@ class SPOA(Scheme):
         return self._interval_rows(starts, theta)[0] - 1
 
     def _interval_rows(self, starts: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_interval_lookup` plus one, as rows of ``bounds``: the starts between −inf and +inf
-        (``bounds[row] = starts[row − 1]``), returned too."""
-        table = self._interval_table(starts) + 1
-        bounds = np.concatenate(([-np.inf], starts, [np.inf]))
+        """:meth:`_interval_lookup` plus one, as rows of ``bounds`` (:meth:`_interval_bounds`),
+        returned too."""
+        table, bounds = self._interval_bounds(starts)
         cell = (theta / self.t).astype(table.dtype)
         np.minimum(cell, table.size - 1, out=cell)
         row = table[cell]
         row += bounds[row + 1] <= theta
         return row, bounds
 
-    def _interval_table(self, starts: np.ndarray) -> np.ndarray:
-        """The last start at or before each edge ``k·t`` of the cells (−1: none)."""
+    def _interval_bounds(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What θ is looked up in: per cell edge ``k·t`` the row of the last start at or before it
+        (0: none), and ``bounds``, the starts between −inf and +inf (``bounds[row] = starts[row − 1]``)."""
         n_cells = int(math.pi / self.t) + 2
         edges = np.arange(n_cells + 1) * self.t
         kind = np.int32 if starts.size < np.iinfo(np.int32).max else np.int64  # 32 bits: less to move
-        return (np.searchsorted(starts, edges, side="right") - 1).astype(kind)
+        table = np.searchsorted(starts, edges, side="right").astype(kind)
+        return table, np.concatenate(([-np.inf], starts, [np.inf]))
 
     def _membership(self, theta, d, valid, starts, w):
         """Interval index of each vertex: −1 outside labelled, usable intervals."""
         if compiled.active(theta.size):  # the same indices, in two passes over the vertices
             from ._cut_kernel import membership
 
-            return membership(theta, d, valid, starts, w, self.t, self._interval_table(starts),
-                              self._params["min_interval_vertices"])
+            table, bounds = self._interval_bounds(starts)
+            min_count = self._params["min_interval_vertices"]
+            return membership(theta, d, valid, bounds, w, self.t, table, min_count)
         ok = valid & np.isfinite(theta) & np.isfinite(d)
         x = np.where(ok, theta, 0.0)
         row, bounds = self._interval_rows(starts, x)  # interval row − 1, if x is inside it
