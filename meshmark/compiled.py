@@ -52,23 +52,26 @@ def mode() -> str:
     return value
 
 
-def wanted(n_vertices: int) -> bool:
-    """Whether an embedding on ``n_vertices`` runs compiled; loads numba if it decides so."""
+def wanted(n_vertices: int, min_vertices: int = LOADED_MIN_VERTICES) -> bool:
+    """Whether work on ``n_vertices`` runs compiled; loads numba if it decides so.
+
+    ``min_vertices``: the size from which the kernel pays once numba is loaded.
+    """
     chosen = mode()
     if chosen == "never":
         return False
     if chosen == "always" or n_vertices >= MIN_VERTICES:
         return available()
-    if n_vertices >= LOADED_MIN_VERTICES and _numpy_seconds >= LOAD_SECONDS:
+    if n_vertices >= min_vertices and _numpy_seconds >= LOAD_SECONDS:
         return available()  # the process has spent the load's cost in numpy: load it now
-    return active(n_vertices)
+    return active(n_vertices, min_vertices)
 
 
-def record_numpy(n_vertices: int, seconds: float) -> None:
-    """An embedding of ``n_vertices`` ran numpy where the kernels could have run: count its time
-    towards :data:`LOAD_SECONDS` (meshes below :data:`LOADED_MIN_VERTICES` do not count)."""
+def record_numpy(n_vertices: int, seconds: float, min_vertices: int = LOADED_MIN_VERTICES) -> None:
+    """Work on ``n_vertices`` ran numpy where a kernel could have run: count its time towards
+    :data:`LOAD_SECONDS` (meshes below the kernel's ``min_vertices`` do not count)."""
     global _numpy_seconds
-    if n_vertices >= LOADED_MIN_VERTICES:
+    if n_vertices >= min_vertices:
         _numpy_seconds += float(seconds)
 
 

@@ -127,6 +127,15 @@ class NeighbourhoodOperator(ABC):
         ``points`` may be None if :attr:`uses_points` is False."""
         return self(points)
 
+    #: True when :meth:`linearised` builds a new, linear operator (else it returns the operator)
+    linearises: bool = False
+
+    def linearised(self, points: np.ndarray) -> NeighbourhoodOperator:
+        """The operator an embedding uses on the mesh at ``points``: the operator itself, or, for
+        one that is not linear in ``r`` (``bezier``), a linear one with its weights found at
+        ``points`` and kept fixed (embedding moves vertices by a relative 1e-6…1e-4)."""
+        return self
+
     def update(self, H: np.ndarray, points: np.ndarray, moved: np.ndarray, delta_r: np.ndarray) -> np.ndarray:
         """``H`` after the radii of ``moved`` changed by ``delta_r``, and the vertices it changed
         (possibly repeated).
@@ -147,6 +156,49 @@ class NeighbourhoodOperator(ABC):
         else:
             np.add.at(H, targets, change)
         return H, targets
+
+
+class LinearisedOperator(NeighbourhoodOperator):
+    """``H = W r`` with a fixed sparse ``W``: a surface operator's weights found once on a mesh.
+
+    Parameters
+    ----------
+    W : (n, n) sparse
+        Row ``i`` holds the weights of the radii that ``H`` of vertex ``i`` reads.
+    support : (n, n) CSR 0/1
+        The operator's neighbourhoods (the source operator's ``support``).
+    valid : (n,) bool
+    source : dict
+        The source operator's :meth:`describe`.
+
+    Examples
+    --------
+    >>> import scipy.sparse as sp
+    >>> W = sp.csr_matrix(np.array([[0.0, 1.0], [0.5, 0.0]]))
+    >>> op = LinearisedOperator(W, (W != 0).astype(np.int8), np.array([True, True]), {"operator": "x"})
+    >>> op.with_radii(None, np.array([2.0, 4.0])).tolist()
+    [4.0, 1.0]
+    """
+
+    uses_points = False
+
+    def __init__(self, W: sp.spmatrix, support: sp.csr_matrix, valid: np.ndarray, source: dict) -> None:
+        self.W = sp.csr_matrix(W)
+        self.W.sort_indices()
+        self.radial_weights_t = self.W.T.tocsr()
+        self.support = support
+        self.valid = np.asarray(valid, dtype=bool)
+        self.name = source.get("operator", "linearised")
+        self._source = dict(source)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        return self.with_radii(points, _radii(points))
+
+    def with_radii(self, points: np.ndarray | None, radii: np.ndarray) -> np.ndarray:
+        return np.where(self.valid, self.W @ np.asarray(radii, dtype=np.float64), np.nan)
+
+    def describe(self) -> dict:
+        return {**self._source, "linearised": True}
 
 
 def _radii(points: np.ndarray) -> np.ndarray:

@@ -143,12 +143,21 @@ def test_support_is_the_ring_neighbourhood(small, name, depth):
 
 def test_chunking_does_not_change_the_result(small, monkeypatch):
     V, F, P = small
+    monkeypatch.setenv("MESHMARK_COMPILED", "never")  # bezier's numpy fit works in chunks too
     reference = {name: build_operator(name, V, F)(P) for name in SURFACE}
+    calls = []
+    chunks = so._row_chunks
+    monkeypatch.setattr(so, "_row_chunks", lambda *a, **k: calls.append(out := chunks(*a, **k)) or out)
     monkeypatch.setattr(so, "CHUNK_SLOTS", 1000)  # many small chunks
     for name in SURFACE:
+        calls.clear()
         H = build_operator(name, V, F)
-        assert len(H._chunks) > 20
-        np.testing.assert_allclose(H(P), reference[name], rtol=1e-12, atol=0)
+        h = H(P)
+        assert len(calls[-1]) > 20
+        if name == "bezier":  # every sum runs over the neighbours in order: padding changes no bit
+            np.testing.assert_array_equal(h, reference[name])
+        else:
+            np.testing.assert_allclose(h, reference[name], rtol=1e-12, atol=0)
 
 
 @pytest.mark.parametrize(
@@ -156,7 +165,8 @@ def test_chunking_does_not_change_the_result(small, monkeypatch):
     [("quadric", {"form": "cubic"}), ("quadric", {"fit": "exact"}), ("quadric", {"root": "far"}),
      ("quadric", {"min_neighbours": 5}), ("quadric", {"min_incidence": 1.5}),
      ("quadric", {"depth": 0}), ("bezier", {"tolerance": 2.0}),
-     ("bezier", {"max_iterations": 0}), ("bezier", {"grid": 5})],
+     ("bezier", {"max_iterations": 0}), ("bezier", {"grid": 5}), ("bezier", {"fit": "exact"}),
+     ("bezier", {"ridge": -1.0}), ("bezier", {"ridge": "small"}), ("bezier", {"depth": 0})],
 )
 def test_bad_options_raise_config_error(small, name, options):
     V, F, _ = small
@@ -249,15 +259,96 @@ def test_height_form_is_not_exact_on_a_sphere():
     assert error.max() > 1e-6  # a sphere is not a quadratic height field
 
 
-def test_bezier_is_close_to_a_sphere_from_inside():
+def test_literal_bezier_lies_inside_a_sphere():
+    """The paper's construction: a patch lies in the convex hull of its control points."""
+    R = 2.5
+    V, F = _icosphere(R)
+    H = build_operator("bezier", V, F, fit="control-points")
+    h = H(V)
+    assert H.last_fallbacks == 0
+    assert np.all(h <= R * (1 + 1e-12))
+    assert np.abs(h - R).max() < 0.05 * R
+    assert np.mean(h < R * (1 - 1e-4)) > 0.9  # biased inward
+
+
+def test_least_squares_bezier_passes_through_a_sphere():
     R = 2.5
     V, F = _icosphere(R)
     H = build_operator("bezier", V, F)
     h = H(V)
     assert H.last_fallbacks == 0
-    # the patch lies in the convex hull of its control points, inside the ball
-    assert np.all(h <= R * (1 + 1e-12))
-    assert np.abs(h - R).max() < 0.05 * R
+    assert np.abs(h - R).max() < 2e-3 * R  # far closer than the control-point patch
+    literal = build_operator("bezier", V, F, fit="control-points")(V)
+    assert np.abs(h - R).mean() < 0.05 * np.abs(literal - R).mean()
+
+
+@pytest.mark.parametrize("name", ["foot", "bunny"])
+def test_least_squares_bezier_is_unbiased_where_the_literal_patch_is_not(name):
+    """SPOA's eq 19 wants d_r symmetric about 0: the default fit keeps the sign balance within
+    50 ± 3 % and |mean / rms| within 0.05 on the Foot and the Bunny; the literal patch does not."""
+    from meshmark.frame import canonical_frame
+
+    mesh = data.load(name)
+    points = mesh.vertices - canonical_frame(mesh.vertices, mesh.faces).centre
+    r = np.linalg.norm(points, axis=1)
+    for fit, balanced in (("least-squares", True), ("control-points", False)):
+        d = r - build_operator("bezier", mesh.vertices, mesh.faces, fit=fit)(points)
+        share, bias = np.mean(d > 0), d.mean() / np.sqrt(np.mean(d * d))
+        assert (abs(share - 0.5) <= 0.03 and abs(bias) <= 0.05) == balanced, (fit, share, bias)
+
+
+@pytest.mark.parametrize("fit", so.BEZIER_FITS)
+def test_linearised_bezier_reproduces_h_and_stays_close_for_small_moves(small, fit):
+    from meshmark.operators import LinearisedOperator
+
+    V, F, P = small
+    H = build_operator("bezier", V, F, fit=fit)
+    h = H(P)
+    lin = H.linearised(P)
+    assert isinstance(lin, LinearisedOperator) and lin.radial_weights_t is not None
+    r = np.linalg.norm(P, axis=1)
+    np.testing.assert_allclose(lin.with_radii(None, r), h, rtol=1e-9, atol=0)
+    assert lin.W.indptr[-1] > 10 * V.shape[0]  # a patch reads many neighbours
+    # radial moves of a relative 1e-6: the fixed weights miss how the moved neighbours shift in the
+    # plane of the ray (a first-order effect), a small share of the move itself
+    rng = np.random.default_rng(0)
+    step = 1e-6 * r * rng.normal(size=r.size)
+    exact = H(P * ((r + step) / r)[:, None])
+    error = np.abs(lin.with_radii(None, r + step) - exact)
+    response = np.abs(exact - h)  # what the moves did to H
+    assert np.percentile(error, 99) < 0.3 * np.percentile(response, 99)
+    assert np.median(error) < 0.1 * np.median(response)
+
+
+def test_compiled_and_numpy_bezier_agree(small, monkeypatch):
+    """The embedding weights are the same bits; H from the compiled search differs in the last bits
+    (the neighbours are summed in another order)."""
+    pytest.importorskip("numba")
+    V, F, P = small
+    out = {}
+    for mode in ("never", "always"):
+        monkeypatch.setenv("MESHMARK_COMPILED", mode)
+        H = build_operator("bezier", V, F)
+        out[mode] = H(P), H.linearised(P).W, H.support
+    (h0, W0, S0), (h1, W1, S1) = out["never"], out["always"]
+    assert (S0 != S1).nnz == 0
+    np.testing.assert_array_equal(W0.indptr, W1.indptr)
+    np.testing.assert_array_equal(W0.indices, W1.indices)
+    np.testing.assert_array_equal(W0.data, W1.data)
+    np.testing.assert_allclose(h1, h0, rtol=1e-9, atol=0)
+
+
+def test_spoa_with_bezier_reads_the_marked_mesh_as_detection_does(small_bunny):
+    """The embedding linearises eq 14 anew each round, so the ratio it reports is what the exact
+    operator reads on the marked mesh."""
+    scheme = get_scheme("spoa", operator="bezier")
+    key = "bezier-embedding-key-1"
+    marked, report = scheme.embed(small_bunny, key)
+    fresh = get_scheme("spoa", operator="bezier")
+    detected = float(fresh.ratios(fresh.prepare(marked), [key])[0])
+    unmarked = float(fresh.ratios(fresh.prepare(small_bunny), [key])[0])
+    assert report.ratio < 0.02 and unmarked > 0.15
+    assert detected == pytest.approx(report.ratio, abs=2e-3)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

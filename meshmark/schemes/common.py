@@ -77,6 +77,16 @@ def cached_operator(scheme, mesh: Mesh):
     return op
 
 
+def cached_embedding_operator(scheme, mesh: Mesh, centre: np.ndarray):
+    """The operator an embedding of ``mesh`` uses (:meth:`NeighbourhoodOperator.linearised` at the
+    mesh's points relative to its frame ``centre``), built once per mesh object."""
+    cache = scheme.__dict__.setdefault("_embedding_operator_cache", weakref.WeakKeyDictionary())
+    op = cache.get(mesh)
+    if op is None:
+        op = cache[mesh] = cached_operator(scheme, mesh).linearised(mesh.vertices - centre)
+    return op
+
+
 def scheme_frame(scheme, vertices: np.ndarray, faces: np.ndarray, name: str) -> Frame:
     """The canonical frame a scheme's ``frame`` and ``min_eigengap`` parameters ask for."""
     params = scheme.params

@@ -39,7 +39,7 @@ from ..keys import Key, key_streams
 from ..mesh import Mesh
 from ..rows import norms
 from .base import EmbedReport, Scheme, register_scheme
-from .common import cached_operator, make_report, radial_move, scheme_frame
+from .common import cached_embedding_operator, cached_operator, make_report, radial_move, scheme_frame
 
 
 class RangeCounter:
@@ -512,6 +512,17 @@ class SPOA(Scheme):
     def _operator(self, mesh: Mesh):
         return cached_operator(self, mesh)
 
+    def _relinearised(self, mesh: Mesh, V: np.ndarray, frame, op):
+        """``op`` for the next embedding round: the same object for an operator linear in ``r``,
+        else the operator's weights found anew at the vertices ``V`` (relative to ``frame``)."""
+        base = self._operator(mesh)
+        return base.linearised(V - frame.centre) if base.linearises else op
+
+    def _embedding_operator(self, mesh: Mesh, frame):
+        """The operator embedding uses: linear in ``r``, its weights found on ``mesh`` (eq 14's
+        patch weights, :meth:`~meshmark.operators.NeighbourhoodOperator.linearised`)."""
+        return cached_embedding_operator(self, mesh, frame.centre)
+
     def prepare(self, mesh: Mesh) -> SpoaPrepared:
         return self._prepare_with(mesh, self._operator(mesh))
 
@@ -679,11 +690,11 @@ class SPOA(Scheme):
         b, deposit, margin = p["b"], p["deposit"], p["margin"]
         starts, w = self.intervals(key)
         fast = compiled.wanted(mesh.n_vertices)  # first: it may load numba for the operator too
-        op = self._operator(mesh)
         V = mesh.vertices.copy()
         F = mesh.faces
         frame = self._frame(V, F, mesh.name)
         anchor = frame.centre
+        op = self._embedding_operator(mesh, frame)
         linear = op.radial_weights_t is not None  # H = W r: the points themselves are not needed
         # compiled passes for operators linear in r, i.e. with W (the same watermark)
         run = _compiled_cut_passes if fast and linear else _cut_passes
@@ -725,6 +736,9 @@ class SPOA(Scheme):
             history.extend(moved)
             H = state.H
             frame = self._frame(V, F, mesh.name)
+            # an operator that is not linear in r is linearised again at the moved vertices, so
+            # that the next round (and its convergence test) reads the marked mesh as detection will
+            op = self._relinearised(mesh, V, frame, op)
         if not converged:  # the passes ran out: read the marked mesh in its own frame, as detection does
             r, theta, H, vertex_weights, valid, member = self._members(V, F, frame, op, starts, w)
             inside = np.flatnonzero(member >= 0)
