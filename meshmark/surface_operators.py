@@ -772,7 +772,8 @@ class BezierOperator(NeighbourhoodOperator):
         Y = np.einsum("ckd,cd->ck", perp, e2)
         # Fig. 2's ordering: sort by x, split into 4 sets of 4, sort each set by y
         by_x = np.argsort(X, axis=1, kind="stable")
-        X, Y, along, slot = (np.take_along_axis(v, by_x, axis=1).reshape(-1, g, g) for v in (X, Y, along, slot))
+        X, Y, along, slot = (np.take_along_axis(v, by_x, axis=1).reshape(-1, g, g)
+                             for v in (X, Y, along, slot))
         by_y = np.argsort(Y, axis=2, kind="stable")
         X, Y, along, slot = (np.take_along_axis(v, by_y, axis=2) for v in (X, Y, along, slot))
         XY = np.stack([X, Y], axis=1)
