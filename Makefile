@@ -7,7 +7,7 @@ KEYS ?=
 WORKERS ?= 2
 KEYS_ARG := $(if $(KEYS),--keys $(KEYS),)
 
-.PHONY: install test test-slow lint bench drift reproduce-table1 reproduce-table2 reproduce-robust smoke compare fuzz fuzz-atheris clean
+.PHONY: install test test-slow lint bench bench-sweep drift reproduce-table1 reproduce-table2 reproduce-table2-ring1 reproduce-robust smoke compare fuzz fuzz-atheris clean
 
 install: $(STAMP)
 
@@ -31,6 +31,11 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_schemes.py
 
+# a sweep against the decimator's own time for its decimations, in one run (CONFIG, KEYS, WORKERS)
+CONFIG ?= configs/table2.yaml
+bench-sweep: $(STAMP)
+	$(PY) benchmarks/bench_sweep.py --config $(CONFIG) --workers $(WORKERS) $(KEYS_ARG)
+
 drift: $(STAMP)
 	@mkdir -p results/drift
 	$(VENV)/bin/meshmark drift --csv results/drift/table.csv
@@ -43,6 +48,9 @@ reproduce-table1: $(STAMP)
 
 reproduce-table2: $(STAMP)
 	$(VENV)/bin/meshmark run configs/table2.yaml --workers $(WORKERS) $(KEYS_ARG)
+
+reproduce-table2-ring1: $(STAMP)
+	$(VENV)/bin/meshmark run configs/table2-ring1.yaml --workers $(WORKERS) $(KEYS_ARG)
 
 reproduce-robust: $(STAMP)
 	$(VENV)/bin/meshmark run configs/robust-goal.yaml --workers $(WORKERS) $(KEYS_ARG)

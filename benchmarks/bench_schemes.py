@@ -4,7 +4,8 @@ Meshes: the shipped Bunny (34,834 v) and the Bunny Loop-subdivided twice (~557k 
 built here so that the benchmark needs nothing outside the package.  SPOA's embedding is
 timed with its cut passes in numpy and compiled (numba; the same watermark bit for bit),
 and once in a new process as one CLI call makes it (``MESHMARK_COMPILED=auto``: numba
-and the cached kernel are loaded only for large meshes).
+and the cached kernel are loaded only for large meshes).  SPOA with the Bezier operator (eq 14)
+is timed beside the ring-1 mean (eq 11), and the ratios are printed.
 Run: ``python benchmarks/bench_schemes.py [--repeat N] [--quick]``.
 """
 
@@ -124,6 +125,7 @@ def main() -> None:
         for label, name, params, mode in (
             ("spoa numpy", "spoa", {}, "never"),
             ("spoa numba", "spoa", {}, "always"),
+            ("spoa eq14", "spoa", {"operator": "bezier"}, "always"),
             ("poa", "poa", {"n_marks": 300}, "never"),
         ):
             os.environ["MESHMARK_COMPILED"] = mode
@@ -164,6 +166,12 @@ def main() -> None:
         shown = "" if new_process != new_process else f"{new_process:.3f}"
         print(f"{mesh_name[-28:]:<28}{n:>9} {label:<11}{embed:>9.3f}{warm:>8.3f}{shown:>15}{raw:>10.3f}"
               f"{calibrated:>14.3f}{n_ref:>6}{passes:>7.0f}{snr:>8.2f}")
+    by = {(row[0], row[2]): row for row in rows}
+    for mesh in meshes:
+        eq11, eq14 = by.get((mesh.name, "spoa numba")), by.get((mesh.name, "spoa eq14"))
+        if eq11 and eq14:  # columns: 3 embed, 4 warm, 6 detect
+            print(f"eq 14 against eq 11 on {mesh.name} (same run, compiled passes both): embed "
+                  f"{eq14[3] / eq11[3]:.1f}x cold, {eq14[4] / eq11[4]:.1f}x warm; detect {eq14[6] / eq11[6]:.1f}x")
     embed_cli, detect_cli = command_line_times(meshmark.data.path("bunny"), min(args.repeat, 5))
     print(f"command line on the Bunny (a new process each, imports included): meshmark embed "
           f"{embed_cli:.2f} s, meshmark detect {detect_cli:.2f} s")

@@ -1,7 +1,7 @@
-# Table 1 of the paper (POA, 300-600 watermarked vertices, power 0.001, no attack), on
-# the shipped Dino (23,980 v; not the paper's 5,497-v Dino, which is not public).
+# Table 1 of the paper (POA, 300-600 watermarked vertices, power 0.001, no attack), on the shipped
+# Dino (23,980 v) and on that Dino decimated to the paper's 5,497 vertices (dino-5497).
 name: table1
-meshes: [dino]
+meshes: [dino-5497, dino]
 schemes:
   - {name: poa, n_marks: 300, power: 0.001}
   - {name: poa, n_marks: 400, power: 0.001}

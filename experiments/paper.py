@@ -71,3 +71,35 @@ def paper_values(
             "paper_row": f"Foot, simplification {f:g}",
         }
     raise ValueError(f"unknown paper table {table!r}; choose table1 or table2")
+
+
+#: the paper's Dino: 5,497 vertices (Table 1); the shipped Dino decimated to that count
+PAPER_DINO_VERTICES = 5497
+#: the face target of fast-simplification that gives 5,497 vertices (found by a scan of targets)
+PAPER_DINO_FACE_TARGET = 10994
+#: the fast-simplification release that made the shipped ``dino-5497`` (``meshmark/data``)
+PAPER_DINO_BUILT_WITH = "0.2.0"
+
+
+def build_paper_dino():
+    """The shipped Dino (23,980 v) decimated by the project's own decimator (quadric edge collapse,
+    fast-simplification, aggressiveness 7, unreferenced vertices dropped) to the paper's 5,497
+    vertices: the face target :data:`PAPER_DINO_FACE_TARGET` reaches that count exactly (10,994
+    faces; the paper's Dino has 10,778).  Deterministic; the result is shipped as ``dino-5497``.
+
+    Examples
+    --------
+    >>> mesh = build_paper_dino()  # doctest: +SKIP
+    >>> mesh.n_vertices, mesh.n_faces  # doctest: +SKIP
+    (5497, 10994)
+    """
+    from attacks.decimation import _decimate
+    from meshmark import data
+    from meshmark.mesh import Mesh
+
+    dino = data.load("dino")
+    V, F = _decimate(dino.vertices, dino.faces, PAPER_DINO_FACE_TARGET, "fast-simplification",
+                     {"aggressiveness": 7.0, "preserve_boundary": False})
+    if V.shape[0] != PAPER_DINO_VERTICES:
+        raise RuntimeError(f"the decimated Dino has {V.shape[0]} vertices, not {PAPER_DINO_VERTICES}")
+    return Mesh(V, F, "dino-5497")

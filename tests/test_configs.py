@@ -51,3 +51,22 @@ def test_config_name_cannot_name_a_path(tmp_path, name):
     path.write_text(yaml.safe_dump(config))
     with pytest.raises(ConfigError, match="name"):
         load_config(path)
+
+
+def test_the_paper_size_dino_is_rebuilt_by_the_projects_own_decimator():
+    """``dino-5497`` is the shipped Dino decimated to the paper's 5,497 vertices; with the
+    fast-simplification release that made it, the build gives the shipped mesh bit for bit."""
+    from importlib import metadata
+
+    import numpy as np
+
+    from experiments import paper
+    from meshmark import data
+
+    shipped = data.load("dino-5497")
+    assert (shipped.n_vertices, shipped.n_faces) == (paper.PAPER_DINO_VERTICES, 10994)
+    rebuilt = paper.build_paper_dino()
+    assert (rebuilt.n_vertices, rebuilt.n_faces) == (shipped.n_vertices, shipped.n_faces)
+    if metadata.version("fast-simplification") == paper.PAPER_DINO_BUILT_WITH:
+        np.testing.assert_array_equal(rebuilt.vertices, shipped.vertices)
+        np.testing.assert_array_equal(rebuilt.faces, shipped.faces)

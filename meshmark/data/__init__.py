@@ -39,6 +39,11 @@ SHIPPED: dict[str, tuple[str, str]] = {
         "vhacd_dino.off",
         "Dino, 23,980 v (v-hacd test data; origin not stated; not the paper's 5,497-v Dino)",
     ),
+    "dino-5497": (
+        "vhacd_dino-5497.off",
+        "Dino decimated to the paper's 5,497 v (10,994 f) by meshmark's own decimator "
+        "(experiments.paper.build_paper_dino); source as 'dino'",
+    ),
     "horse": (
         "vhacd_horse.off",
         "Horse, 19,851 v closed (v-hacd test data; origin not stated)",
