@@ -7,7 +7,7 @@ KEYS ?=
 WORKERS ?= 2
 KEYS_ARG := $(if $(KEYS),--keys $(KEYS),)
 
-.PHONY: install test test-slow lint bench bench-sweep drift reproduce-table1 reproduce-table2 reproduce-table2-ring1 reproduce-robust smoke compare fuzz fuzz-atheris clean
+.PHONY: install test test-slow lint bench bench-sweep operators drift reproduce-table1 reproduce-table2 reproduce-table2-ring1 reproduce-robust smoke compare fuzz fuzz-atheris clean
 
 install: $(STAMP)
 
@@ -35,6 +35,9 @@ bench: $(STAMP)
 CONFIG ?= configs/table2.yaml
 bench-sweep: $(STAMP)
 	$(PY) benchmarks/bench_sweep.py --config $(CONFIG) --workers $(WORKERS) $(KEYS_ARG)
+
+operators: $(STAMP)
+	$(VENV)/bin/meshmark operators --out results/operators
 
 drift: $(STAMP)
 	@mkdir -p results/drift

@@ -171,7 +171,8 @@ def main() -> None:
         eq11, eq14 = by.get((mesh.name, "spoa numba")), by.get((mesh.name, "spoa eq14"))
         if eq11 and eq14:  # columns: 3 embed, 4 warm, 6 detect
             print(f"eq 14 against eq 11 on {mesh.name} (same run, compiled passes both): embed "
-                  f"{eq14[3] / eq11[3]:.1f}x cold, {eq14[4] / eq11[4]:.1f}x warm; detect {eq14[6] / eq11[6]:.1f}x")
+                  f"{eq14[3] / eq11[3]:.1f}x cold, {eq14[4] / eq11[4]:.1f}x warm; "
+                  f"detect {eq14[6] / eq11[6]:.1f}x")
     embed_cli, detect_cli = command_line_times(meshmark.data.path("bunny"), min(args.repeat, 5))
     print(f"command line on the Bunny (a new process each, imports included): meshmark embed "
           f"{embed_cli:.2f} s, meshmark detect {detect_cli:.2f} s")

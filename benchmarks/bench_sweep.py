@@ -76,9 +76,10 @@ def main() -> None:
         summary = run(args.config, keys=args.keys, workers=workers, out_dir=out, progress=False,
                       verbose=False)
     timing = summary["timing"]
-    print(f"sweep ({resolved.config.name}, {summary['n_rows']} trials): compute {timing['compute_wall']:.1f} s, "
-          f"with tables and figures {timing['wall']:.1f} s wall; worker-seconds: embed {timing['embed']:.0f}, "
-          f"attack {timing['attack']:.0f}, detect {timing['detect']:.0f}, other {timing['other']:.0f}")
+    print(f"sweep ({resolved.config.name}, {summary['n_rows']} trials): compute "
+          f"{timing['compute_wall']:.1f} s, with tables and figures {timing['wall']:.1f} s wall; "
+          f"worker-seconds: embed {timing['embed']:.0f}, attack {timing['attack']:.0f}, "
+          f"detect {timing['detect']:.0f}, other {timing['other']:.0f}")
     print(f"ratio to the decimator alone: compute {timing['compute_wall'] / floor:.2f}x, "
           f"whole run {timing['wall'] / floor:.2f}x")
 

@@ -1,4 +1,4 @@
-"""The ``meshmark`` command line: embed, detect, info, attack, drift, run, plot.
+"""The ``meshmark`` command line: embed, detect, info, attack, drift, operators, run, plot.
 
 Exit status: 0 when the command ran (whether or not a watermark was detected), 2 for
 bad input or usage (one line on stderr naming the file and the problem), 1 for an
@@ -273,6 +273,21 @@ def cmd_attack(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_operators(args: argparse.Namespace) -> int:
+    from experiments.operators import operator_table, to_markdown
+    from experiments.runner import _write_text_atomic, write_atomic
+
+    table = operator_table(args.meshes, args.operators.split(","), keys=args.keys)
+    markdown = to_markdown(table)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_atomic(table, out / "table.csv", csv=True)
+        _write_text_atomic(markdown, out / "table.md")
+    _emit(args, {"rows": table.to_dict(orient="records")}, [markdown.rstrip()])
+    return 0
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from experiments.runner import run
 
@@ -363,6 +378,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     limit_args(p)
     p.set_defaults(func=cmd_drift)
+
+    p = sub.add_parser("operators", help="how each neighbourhood operator reads a mesh: d_r balance, SNR",
+                       description="Per mesh and operator: the share of d_r > 0, mean/rms, rms against "
+                       "eq 11, excess kurtosis, fallbacks, and the SNR (eq 30) of spoa embedded with it.")
+    p.add_argument("meshes", nargs="*", default=["foot", "bunny", "horse", "dino", "bunny-small", "spot"],
+                   help="mesh files or shipped names (default: the shipped meshes but the sphere)")
+    p.add_argument("--operators", default="mean,bezier,bezier:control-points,quadric",
+                   help="operators, comma-separated; NAME:FIT picks bezier's fit (default: eq 11, 14, 15)")
+    p.add_argument("--keys", type=int, default=4, help="keys embedded per mesh and operator for the SNR")
+    p.add_argument("--out", help="also write table.md and table.csv to this directory")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_operators)
 
     p = sub.add_parser("run", help="run a key-sweep experiment from a YAML config")
     p.add_argument("config")

@@ -154,7 +154,7 @@ def _num(value: float, digits: int = 1) -> str:
 
 
 def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = None) -> str:
-    """Markdown of the EER table: one section per wrong-key kind."""
+    """Markdown of the EER table: one section per mesh, in it one table per wrong-key kind."""
     from .paper import PAPER_TABLES
 
     lines = [f"# {title}" if title else "# EER table", ""]
@@ -168,41 +168,53 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
         lines += ["", f"Paper: {PAPER_TABLES.get(paper, paper)} (another mesh; wrong-key kind not stated)."]
     settings_vary = table["setting"].nunique() > 1 if len(table) else False
     with_bits = "ber_mean_c" in table and bool(np.isfinite(table["ber_mean_c"]).any())
-    for kind, short in WRONG_KINDS.items():
-        what = (
-            "wrong keys on the attacked mesh watermarked with another key"
-            if kind == "wrong-marked"
-            else "wrong keys on the attacked original (unmarked) mesh"
-        )
-        lines += ["", f"## H0 = {kind}: {what}", ""]
-        header = ["mesh", *(["setting"] if settings_vary else []), "attack", "level", "n H1/H0",
-                  "EER emp (D_w) [95% CI]", "EER Gauss (D_w)", "EER emp (z)", "EER Gauss (z)",
-                  "D_w H1 / H0", *(["BER H1 / H0"] if with_bits else []), "SNR eq30 dB", "SNR ×2 dB",
-                  "vertices"]
-        if paper:
-            header += ["paper EER", "paper SNR dB"]
-        lines.append("| " + " | ".join(header) + " |")
-        lines.append("|" + "|".join("---" for _ in header) + "|")
-        for _, row in table.iterrows():
-            n1, n0 = int(row["n_correct"]), int(row[f"n_{short}"])
-            n = min(n1, n0)
-            cells = [str(row["mesh"]), *([str(row["setting"])] if settings_vary else []),
-                     str(row["attack"]), str(row["level"]), f"{n1}/{n0}",
-                     f"{format_eer(row[f'eer_emp_ratio_{short}'], n)} "
-                     f"{_ci(row[f'eer_emp_ratio_{short}_lo'], row[f'eer_emp_ratio_{short}_hi'])}",
-                     format_gauss(row[f"eer_gauss_ratio_{short}"]),
-                     format_eer(row[f"eer_emp_z_{short}"], n),
-                     format_gauss(row[f"eer_gauss_z_{short}"]),
-                     f"{_num(row['ratio_mean_c'], 3)} / {_num(row[f'ratio_mean_{short}'], 3)}",
-                     *([f"{_num(row['ber_mean_c'], 3)} / {_num(row[f'ber_mean_{short}'], 3)}"]
-                       if with_bits else []),
-                     _num(row["snr_db"]), _num(row["snr_db_x2_paper_scale"]),
-                     _num(row["vertices_mean"], 0)]
-            if paper:
-                cells += [format_gauss(row.get("paper_eer", math.nan)),
-                          _num(row.get("paper_snr_db", math.nan), 2)]
-            lines.append("| " + " | ".join(cells) + " |")
+    meshes = list(dict.fromkeys(table["mesh"])) if len(table) else []
+    for mesh in meshes:
+        rows = table[table["mesh"] == mesh]
+        vertices = _num(rows["vertices_original_mean"].iloc[0], 0)
+        lines += ["", f"## {mesh} ({vertices} vertices)"]
+        for kind, short in WRONG_KINDS.items():
+            lines += _kind_table(rows, kind, short, settings_vary, with_bits, paper)
     return "\n".join(lines) + "\n"
+
+
+def _kind_table(table: pd.DataFrame, kind: str, short: str, settings_vary: bool, with_bits: bool,
+                paper: str | None) -> list[str]:
+    """One mesh's rows against one wrong-key kind, as markdown lines."""
+    what = (
+        "wrong keys on the attacked mesh watermarked with another key"
+        if kind == "wrong-marked"
+        else "wrong keys on the attacked original (unmarked) mesh"
+    )
+    lines = ["", f"### H0 = {kind}: {what}", ""]
+    header = [*(["setting"] if settings_vary else []), "attack", "level", "n H1/H0",
+              "EER emp (D_w) [95% CI]", "EER Gauss (D_w)", "EER emp (z)", "EER Gauss (z)",
+              "D_w H1 / H0", *(["BER H1 / H0"] if with_bits else []), "SNR eq30 dB", "SNR ×2 dB",
+              "vertices"]
+    if paper:
+        header += ["paper EER", "paper SNR dB"]
+    lines.append("| " + " | ".join(header) + " |")
+    lines.append("|" + "|".join("---" for _ in header) + "|")
+    for _, row in table.iterrows():
+        n1, n0 = int(row["n_correct"]), int(row[f"n_{short}"])
+        n = min(n1, n0)
+        cells = [*([str(row["setting"])] if settings_vary else []),
+                 str(row["attack"]), str(row["level"]), f"{n1}/{n0}",
+                 f"{format_eer(row[f'eer_emp_ratio_{short}'], n)} "
+                 f"{_ci(row[f'eer_emp_ratio_{short}_lo'], row[f'eer_emp_ratio_{short}_hi'])}",
+                 format_gauss(row[f"eer_gauss_ratio_{short}"]),
+                 format_eer(row[f"eer_emp_z_{short}"], n),
+                 format_gauss(row[f"eer_gauss_z_{short}"]),
+                 f"{_num(row['ratio_mean_c'], 3)} / {_num(row[f'ratio_mean_{short}'], 3)}",
+                 *([f"{_num(row['ber_mean_c'], 3)} / {_num(row[f'ber_mean_{short}'], 3)}"]
+                   if with_bits else []),
+                 _num(row["snr_db"]), _num(row["snr_db_x2_paper_scale"]),
+                 _num(row["vertices_mean"], 0)]
+        if paper:
+            cells += [format_gauss(row.get("paper_eer", math.nan)),
+                      _num(row.get("paper_snr_db", math.nan), 2)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 # ---- several scheme settings side by side -------------------------------------------------------
