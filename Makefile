@@ -56,7 +56,7 @@ reproduce-table2-ring1: $(STAMP)
 	$(VENV)/bin/meshmark run configs/table2-ring1.yaml --workers $(WORKERS) $(KEYS_ARG)
 
 reproduce-robust: $(STAMP)
-	$(VENV)/bin/meshmark run configs/robust-goal.yaml --workers $(WORKERS) $(KEYS_ARG)
+	$(VENV)/bin/meshmark run configs/robust.yaml --workers $(WORKERS) $(KEYS_ARG)
 
 compare: $(STAMP)
 	$(VENV)/bin/meshmark run configs/compare.yaml --workers $(WORKERS) $(KEYS_ARG)

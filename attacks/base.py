@@ -31,6 +31,7 @@ import numpy as np
 
 from meshmark.errors import ConfigError, DegenerateFrameError, InvalidMeshError, MeshmarkError
 from meshmark.frame import axis_angle_deg, canonical_frame
+from meshmark.keys import derive_seed
 from meshmark.mesh import Mesh
 from meshmark.metrics import centred_snr_db, snr_db
 
@@ -366,21 +367,6 @@ def parse_attack_spec(spec: str) -> tuple[str, Level]:
     level = _parse_level(level_text)
     info.check_level(level)
     return name, level
-
-
-def derive_seed(chain_seed: int, step_index: int) -> int:
-    """Seed of step ``step_index`` in a chain seeded with ``chain_seed`` (deterministic).
-
-    Uses ``np.random.SeedSequence([chain_seed, step_index])``, so steps get independent
-    streams and inserting a step changes only the seeds of later steps.
-
-    Examples
-    --------
-    >>> derive_seed(0, 1) == derive_seed(0, 1) != derive_seed(0, 2)
-    True
-    """
-    sequence = np.random.SeedSequence([check_seed(chain_seed), int(step_index)])
-    return int(sequence.generate_state(1, dtype=np.uint32)[0])
 
 
 ChainStep = str | tuple[str, Level] | tuple[str, Level, dict[str, Any]]

@@ -1,7 +1,4 @@
-# The full attack catalogue at its standard levels, SPOA on the shipped Bunny.
-# Cost: 35 attack levels per correct key; remesh (pymeshlab isotropic remeshing) alone
-# takes ~15-20 s per call on the Bunny and dominates (measured: 4 keys = 4 min on 2
-# cores).  Run with fewer keys for a quick look: meshmark run configs/catalogue.yaml --keys 10
+# Every attack at its standard levels, SPOA on the shipped Bunny (README; try --keys 10: remesh is slow).
 name: catalogue
 meshes: [bunny]
 scheme: {name: spoa, t_deg: 1.4, b: 0.6, operator: mean}

@@ -1,12 +1,4 @@
-# Issue 5 comparison: the paper's SPOA, spoa-robust (its default) and the field's baseline
-# (Cho, Prost, Jung 2007, methods I and II) over the attack catalogue at its standard
-# levels, on the shipped meshes.  Distortion is roughly matched at ~60 dB (eq 30) on the
-# Bunny: spoa 60.4, spoa-robust 60.7, cho-1 (alpha 0.05) 63.5, cho-2 (alpha 0.3) 62.8 dB.
-# `spoa-robust heat` is the setting that meets issue 5's decimation goal under the full protocol
-# (configs/robust-heat-mesh-snr-margin-*.yaml): heat operator, t 0.5 deg, one amount of marking per
-# mesh at the faithful mean SNR plus a margin, read by tail-contrast.
-# remesh is left out here (15-20 s per call on the Bunny; see catalogue.yaml).
-# Cost: about 30 attack levels per correct key and scheme; `make compare KEYS=20` for a look.
+# The schemes compared over the attack catalogue (remesh left out: it is slow) on the four shipped meshes (make compare).
 name: compare
 meshes: [bunny, foot, dino, horse]
 schemes:

@@ -1,4 +1,4 @@
-# A few-seconds end-to-end check of the harness: small bunny, 20 + 20 keys, two levels.
+# A few-seconds end-to-end check of the harness: the small Bunny, 20 + 20 keys, two levels (make smoke).
 name: smoke
 meshes: [bunny-small]
 scheme: {name: spoa, t_deg: 1.4, b: 0.6, operator: mean}

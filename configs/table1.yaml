@@ -1,5 +1,4 @@
-# Table 1 of the paper (POA, 300-600 watermarked vertices, power 0.001, no attack), on the shipped
-# Dino (23,980 v) and on that Dino decimated to the paper's 5,497 vertices (dino-5497).
+# Table 1 of the paper: POA, 300-600 marks, power 0.001, no attack, on the Dino at the paper's size and shipped size (make reproduce-table1).
 name: table1
 meshes: [dino-5497, dino]
 schemes:

@@ -1,5 +1,4 @@
-# Table 2's protocol with the ring-1 mean operator (eq 11) instead of eq 14, for comparison with
-# configs/table2.yaml: SPOA, t = 1.4°, b = 0.6, 1,000 + 1,000 keys, decimation 0–50 %, Foot and Bunny.
+# Table 2's protocol with the ring-1 mean (eq 11) instead of eq 14, for comparison (make reproduce-table2-ring1).
 name: table2-ring1
 meshes: [foot, bunny]
 scheme: {name: spoa, t_deg: 1.4, b: 0.6, operator: mean}

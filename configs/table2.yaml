@@ -1,5 +1,4 @@
-# Table 2 of the paper in its own setting: SPOA, t = 1.4°, b = 0.6, operator eq 14 (the Bezier patch),
-# 1,000 correct + 1,000 wrong keys, quadric decimation 0–50 %, on the shipped Foot and Bunny.
+# Table 2 of the paper in its own setting: SPOA with eq 14, t 1.4°, b 0.6, decimation 0-50 %, Foot and Bunny (make reproduce-table2).
 name: table2
 meshes: [foot, bunny]                # shipped names or file paths
 scheme: {name: spoa, t_deg: 1.4, b: 0.6, operator: bezier}

@@ -22,6 +22,8 @@ import numpy as np
 
 from meshmark.errors import MeshmarkError
 
+from .serialise import jsonable
+
 KEY_HELP = (
     "watermark key. Prefer --key-file PATH or the MESHMARK_KEY environment variable: "
     "--key is visible in shell history and process lists"
@@ -103,24 +105,16 @@ def _scheme(args: argparse.Namespace):
 
 def _emit(args: argparse.Namespace, payload: dict, lines: list[str]) -> None:
     if getattr(args, "json", False):
-        print(json.dumps(payload, default=_jsonable))
+        print(json.dumps(payload, default=jsonable))
     else:
         print("\n".join(lines))
-
-
-def _jsonable(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
 
 
 def cmd_embed(args: argparse.Namespace) -> int:
     from meshmark.io import save
 
     _check_output(args.input, args.output)
-    from meshmark.limits import weak_key_warning
+    from meshmark.keys import weak_key_warning
 
     scheme = _scheme(args)
     key = _read_key(args)
@@ -174,7 +168,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     from scipy.sparse.csgraph import connected_components
 
     from meshmark.frame import canonical_frame
-    from meshmark.neighbourhood import vertex_adjacency
+    from meshmark.geometry import vertex_adjacency
 
     mesh = _load_mesh(args.input, args)
     V, F = mesh.vertices, mesh.faces

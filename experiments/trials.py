@@ -24,7 +24,6 @@ harness's keys).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import time
@@ -34,10 +33,11 @@ from typing import Any
 import numpy as np
 
 from meshmark.errors import MeshmarkError
-from meshmark.keys import key_fingerprint
+from meshmark.keys import derive_seed, key_fingerprint
 from meshmark.mesh import Mesh
 
 from .config import NONE_ATTACK, import_plugins
+from .serialise import jsonable
 
 #: kinds of trials, in the order rows are sorted
 KINDS = ("correct", "wrong-marked", "wrong-original")
@@ -56,12 +56,6 @@ def correct_key(seed: int, index: int) -> str:
 def wrong_key(seed: int, index: int) -> str:
     """The ``index``-th wrong (never embedded) key; disjoint from the correct keys."""
     return f"wrong-{seed}-{index}"
-
-
-def derive_seed(*parts: Any) -> int:
-    """A 32-bit attack seed from the config seed and the trial's identity (deterministic)."""
-    text = "\x1f".join(str(p) for p in parts).encode()
-    return int.from_bytes(hashlib.sha256(text).digest()[:4], "big")
 
 
 # ---- meshes and attacks ----------------------------------------------------------------------
@@ -119,16 +113,6 @@ _FACT_COLUMNS = {
 _FACTS_NOT_KEPT = {"attack", "level", "seed", "params", "n_vertices_in", "n_faces_in"}
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return str(value) if not isinstance(value, (str, int, float, bool, type(None), list, dict)) else value
-
-
 def fact_columns(facts: dict, mesh: Mesh) -> dict[str, Any]:
     """The attack facts as row columns; anything else goes to a JSON ``attack_facts`` column."""
     row: dict[str, Any] = {column: None for column in _FACT_COLUMNS.values()}
@@ -142,7 +126,7 @@ def fact_columns(facts: dict, mesh: Mesh) -> dict[str, Any]:
         row[column] = float(value) if isinstance(value, (int, float, np.number)) else math.nan
     row["attack_seconds"] = float(row["attack_seconds"] or 0.0)
     row["reached_unit"] = str(row["reached_unit"] or "")
-    extra = {k: _jsonable(v) for k, v in facts.items() if k not in _FACT_COLUMNS and k not in _FACTS_NOT_KEPT}
+    extra = {k: jsonable(v) for k, v in facts.items() if k not in _FACT_COLUMNS and k not in _FACTS_NOT_KEPT}
     row["attack_facts"] = json.dumps(extra, sort_keys=True, default=str)
     return row
 

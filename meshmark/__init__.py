@@ -26,8 +26,8 @@ from .errors import (
     MeshmarkError,
 )
 from .frame import Frame, canonical_frame
-from .keys import Key
-from .limits import LimitExceededError, Limits, time_limit, weak_key_warning
+from .keys import Key, weak_key_warning
+from .limits import LimitExceededError, Limits, time_limit
 from .mesh import Mesh
 from .schemes import DetectionResult, EmbedReport, Scheme, get_scheme, scheme_names
 
@@ -51,7 +51,7 @@ def embed(mesh: Mesh, key: Key, scheme: str | Scheme = "spoa", **params: Any) ->
         Same faces, vertex count and order; float64 positions.
     report : EmbedReport
     """
-    from .limits import weak_key_warning
+    from .keys import weak_key_warning
 
     weak = weak_key_warning(key)
     if weak:

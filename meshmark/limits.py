@@ -1,4 +1,4 @@
-"""Resource limits for hostile input, a time limit per detection, and weak-key warnings.
+"""Resource limits for hostile input and a time limit per detection.
 
 meshmark is meant to be pointed at meshes found in the wild, i.e. files an adversary
 controls.  :class:`Limits` gathers the bounds :func:`meshmark.io.load` enforces before
@@ -18,10 +18,6 @@ Examples
 >>> limits = Limits(max_vertices=1000)
 >>> limits.max_vertices, limits.max_faces == Limits().max_faces
 (1000, True)
->>> weak_key_warning("password1") is not None
-True
->>> weak_key_warning("p7Zq-Lm2x-9Rwe-Tk4b") is None
-True
 """
 
 from __future__ import annotations
@@ -45,7 +41,6 @@ __all__ = [
     "Limits",
     "MeshLimitError",
     "time_limit",
-    "weak_key_warning",
 ]
 
 
@@ -253,91 +248,3 @@ def time_limit(seconds: float | None, what: str = "detection") -> Iterator[None]
             left = outer_delay - (time.monotonic() - started)
             # An outer limit that ran out meanwhile fires right away.
             signal.setitimer(signal.ITIMER_REAL, max(left, 1e-6), outer_interval)
-
-
-# ------------------------------------------------------------------------- weak keys
-
-#: minimum length of a key that is not flagged as short
-MIN_KEY_LENGTH = 12
-#: all-digit keys shorter than this are guessable (20 digits ~ 66 bits)
-MIN_DIGIT_KEY_LENGTH = 20
-
-_COMMON_WORDS = frozenset(
-    """
-    password passwd pass pwd secret secrets test tests testing tester key keys mykey
-    watermark mark meshmark mesh model bunny admin root user guest login letmein welcome
-    hello world qwerty qwertz azerty asdf asdfgh zxcv abc abcd abcdef abcdefg iloveyou
-    love monkey dragon master shadow sunshine princess football baseball default
-    changeme example sample demo foo bar baz foobar spam eggs alice bob carol eve
-    owner private public token copyright me my the a an
-    """.split()
-)
-_LONGEST_WORD = max(len(word) for word in _COMMON_WORDS)
-
-
-def _is_common_phrase(letters: str) -> bool:
-    """True if ``letters`` is a concatenation of common words ("mysecretkey")."""
-    n = len(letters)
-    if n == 0:
-        return False
-    reachable = [True] + [False] * n
-    for end in range(1, n + 1):
-        for start in range(max(0, end - _LONGEST_WORD), end):
-            if reachable[start] and letters[start:end] in _COMMON_WORDS:
-                reachable[end] = True
-                break
-    return reachable[n]
-
-
-def weak_key_warning(key: int | str) -> str | None:
-    """A one-line warning if ``key`` is short or guessable, else ``None``.
-
-    Flags integers and all-digit keys of fewer than 20 digits, keys shorter than 12
-    characters, keys with fewer than 5 distinct characters, and keys made of common
-    words ("password", "secret", "test", ...) plus digits or punctuation.  The
-    warning never repeats the key.  A key's strength is what stops someone from
-    trying likely keys on a marked mesh and claiming it; detection itself works with
-    any key.
-
-    Examples
-    --------
-    >>> print(weak_key_warning(42).split(";")[0])
-    the watermark key is a small number (2 digits): anyone can try every such key
-    >>> weak_key_warning("Secret-2026!") is not None
-    True
-    >>> weak_key_warning("correct horse battery staple") is None
-    True
-    """
-    advice = (
-        'use at least 12 random characters, e.g. python -c "import secrets; '
-        'print(secrets.token_urlsafe(16))"'
-    )
-    if isinstance(key, bool):
-        return None  # not a key at all; canonical_key reports it
-    if isinstance(key, int):
-        text = str(key).lstrip("-")
-        if len(text) < MIN_DIGIT_KEY_LENGTH:
-            return (
-                f"the watermark key is a small number ({len(text)} digits): anyone can try "
-                f"every such key; {advice}"
-            )
-        return None
-    if not isinstance(key, str):
-        return None
-    text = key.strip()
-    if text.isdigit() and len(text) < MIN_DIGIT_KEY_LENGTH:
-        return (
-            f"the watermark key is only digits ({len(text)} of them): anyone can try every "
-            f"such key; {advice}"
-        )
-    if len(text) < MIN_KEY_LENGTH:
-        return f"the watermark key is short ({len(text)} characters); {advice}"
-    if len(set(text.lower())) < 5:
-        return f"the watermark key repeats a few characters ({len(set(text))} distinct); {advice}"
-    letters = re.sub(r"[^a-z]", "", text.lower())
-    if _is_common_phrase(letters):
-        return (
-            "the watermark key is made of common words plus digits or punctuation, which are "
-            f"tried first when guessing; {advice}"
-        )
-    return None

@@ -9,8 +9,8 @@ import pytest
 import trimesh
 
 import attacks
-from attacks.base import derive_seed
 from meshmark.errors import ConfigError, InvalidMeshError
+from meshmark.keys import derive_seed
 from meshmark.mesh import Mesh
 from meshmark.metrics import snr_db
 

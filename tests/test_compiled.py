@@ -22,8 +22,8 @@ def _embed(mesh, key, mode, monkeypatch, **params):
 
 @pytest.mark.parametrize(
     "params",
-    [{}, {"interval_weights": "area"}, {"margin": 0.9}, {"t_deg": 2.0, "b": 0.4}, {"operator": "knn"}],
-    ids=["defaults", "area-weights", "margin", "t2-b0.4", "knn"],
+    [{}, {"t_deg": 2.0, "b": 0.4}, {"operator": "knn"}, {"operator": "bezier"}],
+    ids=["defaults", "t2-b0.4", "knn", "bezier"],
 )
 def test_compiled_passes_give_the_numpy_watermark_bit_for_bit(small_bunny, params, monkeypatch):
     for key in ("alice-2026", 7):
@@ -91,7 +91,7 @@ def test_auto_loads_numba_once_the_numpy_embeddings_have_cost_as_much_as_loading
 
 def test_the_median_operator_runs_the_numpy_passes(small_bunny, monkeypatch):
     called = []
-    monkeypatch.setattr(spoa, "_compiled_cut_passes", lambda *a: called.append(a))
+    monkeypatch.setattr(spoa, "compiled_cut_passes", lambda *a: called.append(a))
     monkeypatch.setenv("MESHMARK_COMPILED", "always")
     get_scheme("spoa", operator="median").embed(small_bunny, "median-key")  # H is not linear in r
     assert not called

@@ -32,7 +32,7 @@ from experiments.plots import redraw
 from experiments.runner import RunLock, compare_trials, plan_tasks, run
 from experiments.trials import correct_key
 from meshmark.errors import ConfigError
-from meshmark.keys import canonical_key, key_fingerprint
+from meshmark.keys import canonical_key, derive_seed, key_fingerprint
 from meshmark.metrics import centred_snr_db, snr_db
 from meshmark.schemes.base import EmbedReport, Scheme, get_scheme, register_scheme
 
@@ -273,7 +273,7 @@ def test_attack_seeds_deterministic_attacks_share_one_original_randomised_do_not
     # the seed is the documented function of config seed, key, attack and level
     row = correct[correct.attack == "noise"].iloc[0]
     key = trials_module.correct_key(3, row["key_index"])
-    assert row["seed"] == trials_module.derive_seed(3, "marked", key, "noise", "0.5")
+    assert row["seed"] == derive_seed(3, "marked", key, "noise", "0.5")
 
 
 def test_keys_override_and_zscores_can_be_skipped(tmp_path):

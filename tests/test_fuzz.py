@@ -595,9 +595,9 @@ def test_endless_line_without_nul_is_refused_at_the_line_cap(tmp_path):
 
 def test_line_cap_counts_a_line_across_read_chunks(tmp_path):
     """A 1.5 MiB line split 0.75 + 0.75 MiB by the 8 MiB read boundary is still too long."""
-    import meshmark.io as mio
+    from meshmark.io import reader
 
-    boundary = mio._CHUNK
+    boundary = reader._CHUNK
     half = 3 * 2**18  # 0.75 MiB
     filler = (b"#" + b"-" * 998 + b"\n") * ((boundary - half) // 1000)  # short comment lines
     head = b"v 1 0 0\nv 0 1 0\nv 0 0 1\n" + filler
@@ -732,14 +732,14 @@ def test_limits_from_the_environment_reach_load(tmp_path, monkeypatch):
 
 def test_load_turns_raw_exceptions_into_one_line_errors(tmp_path, monkeypatch):
     """The last line of defence: a bug raising e.g. KeyError still gives a MeshFormatError."""
-    import meshmark.io as mio
+    from meshmark.io import reader
 
     path = _write(tmp_path / "m.off", SEEDS["bunny.off"])
 
     def broken(data, limits):
         raise KeyError("a bug")
 
-    monkeypatch.setitem(mio._PARSERS, ".off", broken)
+    monkeypatch.setitem(reader._PARSERS, ".off", broken)
     error = expect_error(path, MeshFormatError, "cannot read this .off file .KeyError")
     assert isinstance(error.__cause__, KeyError)
 
@@ -757,19 +757,20 @@ def atheris_main(argv: list[str]) -> None:
     the seeds above is written to ``CORPUS_DIR`` (default: a temporary directory)
     when it is empty.  Not part of the test suite.
     """
+    import importlib
     import inspect
 
     import atheris
 
-    import meshmark.io as mio
-
     # Coverage feedback from the loader only (instrument_all would take minutes on numpy).
-    for value in list(vars(mio).values()):
-        functions = [value] if inspect.isfunction(value) else (
-            [v for v in vars(value).values() if inspect.isfunction(v)] if inspect.isclass(value) else [])
-        for function in functions:
-            if function.__module__ == mio.__name__:
-                atheris.instrument_func(function)
+    for part in ("reader", "parse", "off", "obj", "ply", "stl", "npz"):
+        module = importlib.import_module(f"meshmark.io.{part}")
+        for value in list(vars(module).values()):
+            functions = [value] if inspect.isfunction(value) else (
+                [v for v in vars(value).values() if inspect.isfunction(v)] if inspect.isclass(value) else [])
+            for function in functions:
+                if function.__module__ == module.__name__:
+                    atheris.instrument_func(function)
     workdir = Path(tempfile.mkdtemp(prefix="meshmark-atheris-"))
     corpus = [a for a in argv if not a.startswith("-")]
     if not corpus:

@@ -26,14 +26,13 @@ import meshmark
 from meshmark import data
 from meshmark.errors import MeshmarkError
 from meshmark.io import load, save
-from meshmark.keys import key_fingerprint
+from meshmark.keys import key_fingerprint, weak_key_warning
 from meshmark.limits import (
     ENV_VARIABLES,
     LimitExceededError,
     Limits,
     MeshLimitError,
     time_limit,
-    weak_key_warning,
 )
 from meshmark.mesh import Mesh
 

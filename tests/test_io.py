@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from meshmark import io as mio
+from meshmark import data as shipped_data
 from meshmark.errors import ConfigError, InvalidMeshError, MeshFormatError, MeshmarkError
-from meshmark.io import SUPPORTED_READ, SUPPORTED_WRITE, load, save
+from meshmark.io import SUPPORTED_READ, SUPPORTED_WRITE, load, save, stl, write
 from meshmark.mesh import Mesh
 
 SHARED_MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
@@ -127,7 +127,7 @@ def test_igea_tristrips_decode_to_a_consistently_oriented_closed_surface():
 
 
 def test_shipped_bunny_matches_stanford_original_positions():
-    shipped = load(Path(mio.__file__).parent / "data" / "meshes" / "vhacd_bunny.off")
+    shipped = load(shipped_data.path("bunny"))
     assert (shipped.n_vertices, shipped.n_faces) == (34_834, 69_451)
     assert shipped.vertices[0].tolist() == [-0.092314, -0.132364, -0.018222]
     assert shipped.faces.dtype == np.int64 and shipped.vertices.dtype == np.float64
@@ -221,7 +221,7 @@ def test_stl_reads_binary_and_ascii_merging_only_identical_corners(tmp_path):
         ],
         dtype=np.float32,
     )
-    records = np.zeros(3, dtype=mio._STL_RECORD)
+    records = np.zeros(3, dtype=stl._STL_RECORD)
     records["corners"] = corners.reshape(3, 3, 3)
     binary = _write(
         tmp_path / "b.stl", b"solid but binary".ljust(80) + struct.pack("<I", 3) + records.tobytes()
@@ -839,7 +839,7 @@ def test_failed_write_leaves_no_file_and_keeps_the_old_one(tmp_path, monkeypatch
         fh.write(b"OFF\n3 1 0\n0 0")  # some bytes really reach the temporary file
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(mio, writer, half_then_fail)
+    monkeypatch.setattr(write, writer, half_then_fail)
     target = tmp_path / filename
     with pytest.raises(MeshFormatError, match="No space left") as info:
         save(_awkward_mesh(), target)

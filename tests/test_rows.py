@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from meshmark.rows import norms, offsets
-from meshmark.schemes import get_scheme, spoa
+from meshmark.schemes import get_scheme, spoa_cut
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 7, 16, 33, 1001])
@@ -33,7 +33,7 @@ def test_rows_on_the_bunny(bunny):
 def test_the_cut_passes_candidates_do_not_change_the_watermark(small_bunny, monkeypatch, fraction):
     # 0 lists every member on its labelled side (a full scan); 0.999 lists again nearly every pass
     reference = {key: get_scheme("spoa").embed(small_bunny, key) for key in ("alice-2026", 7)}
-    monkeypatch.setattr(spoa, "CANDIDATE_FRACTION", fraction)
+    monkeypatch.setattr(spoa_cut, "CANDIDATE_FRACTION", fraction)
     for key, (marked, report) in reference.items():
         again, again_report = get_scheme("spoa").embed(small_bunny, key)
         assert np.array_equal(again.vertices, marked.vertices)

@@ -198,8 +198,7 @@ def test_spoa_robust_is_a_separate_named_option():
     assert {k: robust.params[k] for k in ("embedding", "snr_db", "t_deg", "b")} == {
         "embedding": "scale", "snr_db": "spoa", "t_deg": 0.7, "b": 0.3}
     # with the cut and the vertex frame it is the paper's spoa, parameter for parameter
-    extra = {"embedding": "cut", "strength": 0.75, "snr_db": None, "statistic": "tail", "refresh": 0,
-             "max_strength": 1.0, "hold": False}
+    extra = {"embedding": "cut", "strength": 0.75, "snr_db": None, "statistic": "tail", "refresh": 0}
     cut = get_scheme("spoa-robust", frame="vertex", embedding="cut")
     assert cut.params == {**get_scheme("spoa").params, **extra}
     # a strength without an SNR target means that strength
@@ -247,7 +246,7 @@ def test_unknown_scheme_parameter_is_a_config_error(small_bunny):
 
 @pytest.mark.parametrize("n", [1, 7, 8, 9, 100, 5000])
 def test_range_counter_matches_brute_force(n):
-    from meshmark.schemes.spoa import RangeCounter
+    from meshmark.schemes.spoa_tails import RangeCounter
 
     rng = np.random.default_rng(n)
     d = rng.normal(size=n)
@@ -306,53 +305,6 @@ def test_interval_lookup_equals_searchsorted(t_deg):
         )
         expected = np.searchsorted(starts, theta, side="right") - 1
         assert np.array_equal(spoa._interval_lookup(starts, theta), expected)
-
-
-def test_weighted_range_counter_matches_brute_force():
-    from meshmark.schemes.spoa import RangeCounter
-
-    rng = np.random.default_rng(5)
-    n = 3000
-    d, weights = rng.normal(size=n), rng.uniform(0.1, 3.0, n)
-    counter = RangeCounter(d, weights)
-    lo = rng.integers(0, n + 1, 300)
-    hi = np.minimum(lo + rng.integers(0, 700, 300), n)
-    q = rng.integers(0, n + 1, 300)
-    expected = [weights[a:b][counter.rank[a:b] < k].sum() for a, b, k in zip(lo, hi, q, strict=True)]
-    assert counter.count_below(lo, hi, q, weighted=True) == pytest.approx(expected, rel=1e-10, abs=1e-9)
-
-
-def test_area_weighted_spoa_embeds_detects_and_matches_per_interval(small_bunny):
-    scheme = get_scheme("spoa", interval_weights="area")
-    marked, report = scheme.embed(small_bunny, "area-weighted-key")
-    assert report.ratio < 0.01 and report.converged
-    prepared = scheme.prepare(marked)
-    keys = ["area-weighted-key", *(f"k{i}" for i in range(8))]
-    batch = scheme.ratios_by_orientation(prepared, keys)
-    for i, key in enumerate(keys):
-        for o in (0, 1):
-            assert batch[i, o] == pytest.approx(np.nanmean(scheme.interval_ratios(prepared, key, o)))
-    assert scheme.detect(marked, "area-weighted-key", n_reference=32).detected
-    assert not scheme.detect(small_bunny, "area-weighted-key", n_reference=32).detected
-    # the paper's counts and the weighted shares are different statistics of one mesh
-    plain = get_scheme("spoa").ratios(get_scheme("spoa").prepare(small_bunny), keys[1:])
-    assert not np.allclose(plain, scheme.ratios(scheme.prepare(small_bunny), keys[1:]))
-    with pytest.raises(ConfigError, match="interval_weights"):
-        get_scheme("spoa", interval_weights="volume")
-
-
-def test_margin_clears_a_band_below_the_detection_threshold(small_bunny):
-    key = "margin-test-key"
-    scheme = get_scheme("spoa-robust", embedding="cut", margin=0.8, deposit=0.7)
-    marked, report = scheme.embed(small_bunny, key)
-    assert report.converged
-    # read with a threshold of 0.8·b, the marked mesh still has empty tails
-    stricter = get_scheme("spoa-robust", embedding="cut", b=0.6 * 0.8)
-    assert float(stricter.ratios(stricter.prepare(marked), [key])[0]) == 0.0
-    plain, _ = get_scheme("spoa-robust", embedding="cut").embed(small_bunny, key)
-    assert float(stricter.ratios(stricter.prepare(plain), [key])[0]) > 0.0  # without the margin: not
-    with pytest.raises(ConfigError, match="margin"):
-        get_scheme("spoa", margin=0.4)  # must exceed deposit (0.5)
 
 
 def test_spoa_robust_scale_embedding_shrinks_the_labelled_side(small_bunny):
@@ -443,31 +395,6 @@ def _usable_intervals_by_hand(scheme, mesh, key, flip=False):
         yield label, inside, sigma_l, sigma_r
 
 
-def _spread_by_hand(scheme, mesh, key, flip=False):
-    """Mean over usable intervals of w·(log σ_l − log σ_r)."""
-    intervals = _usable_intervals_by_hand(scheme, mesh, key, flip)
-    return float(np.mean([label * (np.log(s_l) - np.log(s_r)) for label, _, s_l, s_r in intervals]))
-
-
-def test_spread_statistic_equals_the_per_interval_reading_and_detects(small_bunny):
-    spread = get_scheme("spoa-robust", statistic="spread")
-    assert spread.higher_is_marked and not get_scheme("spoa-robust").higher_is_marked
-    key = "spread-statistic-key"
-    marked, _ = spread.embed(small_bunny, key)
-    both = spread.ratios_by_orientation(spread.prepare(marked), [key, "another-key-0001"])
-    for flip in (False, True):
-        assert both[0, int(flip)] == pytest.approx(_spread_by_hand(spread, marked, key, flip), rel=1e-9)
-        assert both[1, int(flip)] == pytest.approx(_spread_by_hand(spread, marked, "another-key-0001", flip),
-                                                   rel=1e-9)
-    # the scale embedding shrinks the labelled side: its deviation falls, the statistic rises
-    assert both[0, 0] > 0.3 > abs(both[1, 0])
-    found = spread.detect(marked, key, n_reference=32)
-    assert found.detected and found.orientation == "+z" and found.ratio == pytest.approx(both[0, 0])
-    assert not spread.detect(small_bunny, key, n_reference=32).detected
-    wrong = spread.detect_many(marked, [f"wrong-key-{i:04d}" for i in range(20)], n_reference=32)
-    assert not any(r.detected for r in wrong)
-
-
 def test_tail_mean_statistic_is_the_mean_of_the_per_threshold_ratios_and_detects(small_bunny):
     thresholds = (0.2, 0.35, 0.5)
     tail_mean = get_scheme("spoa-robust", statistic="tail-mean", thresholds=thresholds)
@@ -540,7 +467,7 @@ def test_tail_contrast_equals_the_per_interval_reading_and_detects(small_bunny):
     ({"statistic": "tail-mean", "thresholds": [0.3, float("nan")]}, r"number in \(0, 10\]"),
     ({"statistic": "tail-contrast", "thresholds": [-0.3]}, r"number in \(0, 10\]"),
     ({"thresholds": [0.3]}, "only to statistic='tail-mean' or 'tail-contrast'"),
-    ({"statistic": "spread", "thresholds": [0.3]}, "only to statistic='tail-mean' or 'tail-contrast'"),
+    ({"statistic": "spread", "thresholds": [0.3]}, "statistic must be one of tail, tail-mean, tail-contrast"),
 ])
 def test_tail_mean_thresholds_are_validated(params, message):
     with pytest.raises(ConfigError, match=message):

@@ -9,14 +9,16 @@ import numpy as np
 import pytest
 import trimesh
 
-import meshmark.surface_operators as so
+import meshmark.operators.bezier as bz
+import meshmark.operators.surface as so
 from meshmark import data
 from meshmark.errors import ConfigError
 from meshmark.mesh import Mesh
-from meshmark.neighbourhood import ring_adjacency, vertex_adjacency
+from meshmark.geometry import vertex_adjacency
 from meshmark.operators import MeanOperator, build_operator, operator_names
 from meshmark.schemes import get_scheme
-from meshmark.surface_operators import BezierOperator, QuadricOperator
+from meshmark.operators.bezier import BezierOperator
+from meshmark.operators.surface import QuadricOperator
 
 SURFACE = ("quadric", "bezier")
 
@@ -86,17 +88,17 @@ def _random_quadric_patch(rng: np.random.Generator, n: int = 25):
 def test_every_lazily_registered_operator_is_registered_by_its_module():
     import importlib
 
-    from meshmark import operators
+    from meshmark.operators import base
 
-    for name, module in operators._BUILTIN_MODULES.items():
-        importlib.import_module(f"meshmark.{module}")
-        assert operators._OPERATORS[name].__module__ == f"meshmark.{module}", name
+    for name, module in base._BUILTIN_MODULES.items():
+        importlib.import_module(f"meshmark.operators.{module}")
+        assert base._OPERATORS[name].__module__ == f"meshmark.operators.{module}", name
     # and no registered operator is missing from the table or defined in operators.py
-    for name, cls in operators._OPERATORS.items():
-        assert name in operators._BUILTIN_MODULES or cls.__module__ == "meshmark.operators", name
+    for name, cls in base._OPERATORS.items():
+        assert name in base._BUILTIN_MODULES or not cls.__module__.startswith("meshmark."), name
     # an unknown name lists every operator, the lazily registered ones too
     V = np.random.default_rng(0).normal(size=(200, 3))
-    with pytest.raises(ConfigError, match="unknown operator 'nope'; choose one of ball-mean, .*quadric"):
+    with pytest.raises(ConfigError, match="unknown operator 'nope'; choose one of bezier, .*quadric"):
         build_operator("nope", V, np.zeros((0, 3), dtype=int))
 
 
@@ -137,8 +139,15 @@ def test_support_is_the_ring_neighbourhood(small, name, depth):
     V, F, _ = small
     H = build_operator(name, V, F, depth=depth, **({"form": "height"} if depth == 1 else {}))
     A = vertex_adjacency(F, V.shape[0])
-    expected = A if depth == 1 else ring_adjacency(A, depth)
-    assert (H.support != expected).nnz == 0
+    # breadth-first search, vertex by vertex: the reference for the sparse products
+    expected = np.zeros(A.shape, dtype=bool)
+    for i in range(V.shape[0]):
+        seen, frontier = {i}, {i}
+        for _ in range(depth):
+            frontier = {int(j) for v in frontier for j in A.indices[A.indptr[v]:A.indptr[v + 1]]} - seen
+            seen |= frontier
+        expected[i, sorted(seen - {i})] = True
+    assert (H.support.toarray().astype(bool) != expected).sum() == 0
 
 
 def test_chunking_does_not_change_the_result(small, monkeypatch):
@@ -147,7 +156,9 @@ def test_chunking_does_not_change_the_result(small, monkeypatch):
     reference = {name: build_operator(name, V, F)(P) for name in SURFACE}
     calls = []
     chunks = so._row_chunks
-    monkeypatch.setattr(so, "_row_chunks", lambda *a, **k: calls.append(out := chunks(*a, **k)) or out)
+    counted = lambda *a, **k: calls.append(out := chunks(*a, **k)) or out  # noqa: E731
+    monkeypatch.setattr(so, "_row_chunks", counted)
+    monkeypatch.setattr(bz, "_row_chunks", counted)
     monkeypatch.setattr(so, "CHUNK_SLOTS", 1000)  # many small chunks
     for name in SURFACE:
         calls.clear()
@@ -297,7 +308,7 @@ def test_least_squares_bezier_is_unbiased_where_the_literal_patch_is_not(name):
         assert (abs(share - 0.5) <= 0.03 and abs(bias) <= 0.05) == balanced, (fit, share, bias)
 
 
-@pytest.mark.parametrize("fit", so.BEZIER_FITS)
+@pytest.mark.parametrize("fit", bz.BEZIER_FITS)
 def test_linearised_bezier_reproduces_h_and_stays_close_for_small_moves(small, fit):
     from meshmark.operators import LinearisedOperator
 
@@ -431,13 +442,13 @@ def test_fallbacks_are_the_mean_and_rare_on_the_bunny(small, name):
 def test_bernstein_polynomials_eq13():
     """Eq 13 with τ^l (as printed, τ^k): partition of unity, symmetry, derivative."""
     tau = np.linspace(0.0, 1.0, 11)
-    value, slope = so._bernstein3(tau)
+    value, slope = bz._bernstein3(tau)
     for l in range(4):
         np.testing.assert_allclose(value[:, l], math.comb(3, l) * tau**l * (1 - tau) ** (3 - l))
     np.testing.assert_allclose(value.sum(axis=1), 1.0)
     np.testing.assert_allclose(value[::-1, ::-1], value, atol=1e-15)
     h = 1e-6
-    numeric = (so._bernstein3(tau + h)[0] - so._bernstein3(tau - h)[0]) / (2 * h)
+    numeric = (bz._bernstein3(tau + h)[0] - bz._bernstein3(tau - h)[0]) / (2 * h)
     np.testing.assert_allclose(slope, numeric, atol=1e-8)
 
 
@@ -445,7 +456,7 @@ def test_bernstein_polynomials_eq13():
 
 
 def test_cotangent_laplacian_is_exact_on_a_plane_and_symmetric():
-    from meshmark.heat_operator import cotangent_laplacian
+    from meshmark.geometry import cotangent_laplacian
 
     sphere = trimesh.creation.icosphere(subdivisions=3)
     L = cotangent_laplacian(np.asarray(sphere.vertices), np.asarray(sphere.faces))
@@ -544,71 +555,6 @@ def test_refresh_spends_no_more_than_the_snr_target(small_bunny):
     assert report.snr_db == pytest.approx(target, abs=1e-6)  # the last correction was cut to the budget
 
 
-def test_max_strength_spends_the_whole_snr_target(small_bunny):
-    key = "max-strength-key-01"
-    options = {"operator": "heat", "operator_params": {"scale": 0.004}}
-    _, flat = get_scheme("spoa-robust", strength=1.0, **options).embed(small_bunny, key)
-    target = flat.snr_db - 2.0  # more than flattening costs
-    _, capped = get_scheme("spoa-robust", snr_db=target, **options).embed(small_bunny, key)
-    assert capped.details["strength"] == 1.0 and capped.snr_db == pytest.approx(flat.snr_db)
-    scheme = get_scheme("spoa-robust", snr_db=target, max_strength=3.0, **options)
-    marked, report = scheme.embed(small_bunny, key)
-    # displacement is linear in the strength: 2 dB more is a factor 10^(2/20)
-    assert report.details["strength"] == pytest.approx(10 ** (2.0 / 20), rel=1e-9)
-    assert report.snr_db == pytest.approx(target, abs=1e-6)
-    # pushed past 0: the planned side vertices now read d_r of the other sign
-    op = scheme._operator(small_bunny)
-    _, _, side, _, d_before, _ = scheme._flattening(small_bunny.vertices, small_bunny.faces, op,
-                                                 *scheme.intervals(key), "bunny-small", solve=False)
-    frame = scheme._frame(marked.vertices, marked.faces, "marked")
-    r_after, _ = frame.polar(marked.vertices)
-    d_after = r_after - op.with_radii(None, r_after)
-    assert np.mean(np.sign(d_after[side]) == -np.sign(d_before)) > 0.9
-
-
-@pytest.mark.parametrize("params, message", [
-    ({"max_strength": 0.5}, "max_strength must be a number in"),
-    ({"max_strength": 5}, "max_strength must be a number in"),
-    ({"max_strength": "2"}, "max_strength must be a number in"),
-    ({"max_strength": 2.0, "embedding": "cut"}, "max_strength applies only"),
-    ({"strength": 1.5}, r"strength must be in \(0, max_strength\]"),
-])
-def test_max_strength_is_checked(params, message):
-    with pytest.raises(ConfigError, match=message):
-        get_scheme("spoa-robust", **params)
-
-
-@pytest.mark.parametrize("operator, options", [("mean", {}), ("heat", {"scale": 0.004})])
-def test_hold_keeps_the_other_sides_d_r(small_bunny, operator, options):
-    key = "hold-key-01"
-    readings = {}
-    for hold in (False, True):
-        scheme = get_scheme("spoa-robust", operator=operator, operator_params=options, strength=1.5,
-                            max_strength=2.0, hold=hold)
-        marked, report = scheme.embed(small_bunny, key)
-        d0, d1, r0, member, w = _readings(scheme, small_bunny, marked, key)
-        inside = member >= 0
-        labelled = inside & (w[np.where(inside, member, 0)] * d0 > 0)
-        other = inside & ~labelled
-        tolerance = {"rtol": 1e-6, "atol": 1e-9 * r0.max()}
-        np.testing.assert_allclose(d1[labelled], -0.5 * d0[labelled], **tolerance)  # past 0 in both
-        readings[hold] = (d0[other], d1[other], report.details["moved_vertices_planned"])
-    before, after, planned = readings[True]
-    np.testing.assert_allclose(after, before, rtol=1e-6, atol=1e-9 * np.abs(before).max())  # held
-    before, after, planned_free = readings[False]
-    assert np.max(np.abs(after - before)) > 1e-3 * np.abs(before).max()  # without hold they move
-    assert planned > planned_free
-
-
-@pytest.mark.parametrize("params, message", [
-    ({"hold": 1}, "hold must be true or false"),
-    ({"hold": True, "embedding": "cut"}, "hold applies only"),
-])
-def test_hold_is_checked(params, message):
-    with pytest.raises(ConfigError, match=message):
-        get_scheme("spoa-robust", **params)
-
-
 def _mesh_snr_scheme(**params):
     return get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, snr_db="spoa-mesh",
                       **params)
@@ -624,10 +570,10 @@ def fresh_bunny(small_bunny, monkeypatch):
     return Mesh(small_bunny.vertices, small_bunny.faces, "bunny-small")
 
 
-# the budget ends inside the strength (refresh 0, pushed past 0), or inside the corrections
-@pytest.mark.parametrize("refresh, top", [(0, 2.0), (2, 1.0)])
+# the budget ends inside the corrections
+@pytest.mark.parametrize("refresh, top", [(2, 1.0)])
 def test_spoa_mesh_marks_every_key_alike_at_the_faithful_mean_snr(fresh_bunny, refresh, top):
-    scheme = _mesh_snr_scheme(refresh=refresh, max_strength=top)
+    scheme = _mesh_snr_scheme(refresh=refresh)
     references = [f"spoa-mesh-reference-{i}" for i in range(4)]
     reports = [scheme.embed(fresh_bunny, key)[1] for key in references]
     faithful = np.mean([get_scheme("spoa").embed(fresh_bunny, key)[1].snr_db for key in references])
@@ -648,7 +594,7 @@ def test_spoa_mesh_marks_every_key_alike_at_the_faithful_mean_snr(fresh_bunny, r
 
 
 def test_spoa_mesh_keeps_the_budget_that_the_whole_marking_does_not_need(fresh_bunny):
-    # without max_strength the heat operator flattens a side for less than the faithful SNR
+    # the heat operator flattens a side for less than the faithful SNR
     scheme = _mesh_snr_scheme()
     _, report = scheme.embed(fresh_bunny, "spoa-mesh-key-01")
     assert report.details["amount"] == 1.0 and report.details["strength"] == 1.0

@@ -1,74 +1,19 @@
-"""``spoa-robust``: SPOA whose statistics belong to the surface, not to its sampling.
+"""``spoa-robust``: SPOA whose statistics belong to the surface, not to its sampling (beyond the
+paper).
 
-Beyond the paper.  The paper's ``spoa`` is left exactly as Sec. 3 describes it; this
-scheme changes only the steps that a measurement showed to help under quadric
-decimation (README, "Beyond the paper"):
+The paper's ``spoa`` is left exactly as Sec. 3 describes it.  This scheme changes the steps that
+measurements under quadric decimation showed to matter (``docs/robust.md`` has the record):
 
-* ``frame="area"`` (default): the centre and principal axis come from area-weighted
-  surface moments instead of the vertex mean and covariance (Sec. 5 suggests a frame of
-  the solid).  Decimation changes the vertex density but hardly the surface, so the axis
-  holds: Bunny, 16 correct / 100 wrong keys, Gaussian EER against wrong keys on the
-  decimated original at 10/30/50/70% = 8.6e-80 / 2.9e-8 / 1.0e-2 / 3.4e-3, against
-  1.1e-7 / 2.6e-2 / 0.12 / 0.17 for the vertex-mean frame, at 59.5 dB (eq 30) instead of
-  60.4 dB.
-* the operator stays the paper's ring-1 mean by default.  The resolution-independent
-  ``ball-plane`` operator (:mod:`meshmark.ball_operators`) keeps the detection ratio of a
-  marked Bunny flat from 0 to 70% decimation (0.123 → 0.138) but costs ~6.7 dB of SNR, and
-  its weights move with the embedded vertices (the ratio a mesh detects with is 0.11 where
-  the embedding reached 0), so it is an option, not the default.
-
-* ``operator="heat"`` (:mod:`meshmark.heat_operator`, an option): ``r`` smoothed by implicit
-  heat flow with the cotangent Laplacian, so that ``d_r`` belongs to the surface, not its
-  sampling.  With ``operator_params={"scale": 0.002}`` (``configs/robust-heat.yaml``, 300 + 300
-  keys) it meets Table 2 on the Bunny at every level with far lower EERs at 30–70 %, and on the
-  Dino from 10 to 70 % (7.3e-3 at 70 % against 0.12 with ring-1), but not without attack
-  against wrong-marked keys (6.3e-8 against 1e-9), and it is worse on the Foot.  With
-  ``t_deg=0.5, eps_deg=0.5`` as well (``configs/robust-heat-t05.yaml``) it meets Table 2 from 0
-  to 50 % on the Bunny, the Dino and the Horse against both kinds of wrong key; at 70 %
-  wrong-marked keys give 1.7e-5 / 0.018 / 0.040.  With 1,000 + 1,000 keys
-  (``configs/robust-heat-protocol.yaml``) the same holds, 70 % at 1.4e-5 / 0.013 / 0.050, and
-  it fails on the Foot from 0 %; so it is not the default.
-  Its cotangent weights and areas move with the embedded vertices, so a marked mesh reads
-  itself with other weights than the embedding used (on the Foot, ``D_w`` 0.19–0.22 where the
-  embedding reached 0.06–0.08); ``refresh=3`` corrects the sides against the marked mesh's
-  own operator within the SNR target (``configs/ablation-heat-refresh.yaml``).
-  Matched key by key, that target stops each key at a different depth of the corrections. The
-  spread of the correct keys' ratios then costs more than the corrections gain.
-  ``snr_db="spoa-mesh"`` marks every key by one amount per mesh, matched to the faithful
-  scheme's mean SNR.
-  - With ``refresh=10`` (``configs/robust-heat-mesh-snr.yaml``, 150 + 150 keys) one setting
-    is at or below Table 2 from 0 to 50 % on the Bunny, the Foot, the Dino and the Horse.
-  - At 70 % the Gaussian EER is ≤ 1e-2 on all four with 150 keys, but not on the Horse with
-    1,000 keys (``configs/robust-heat-mesh-snr-horse.yaml``): 0.014 against wrong-marked keys.
-  - The SNR is within 0.06 dB of the faithful mean on these keys, except on the Dino: 0.3 dB
-    under it.
-  - ``statistic="tail-mean"`` (detection only) reads the mean of ``D_w`` over b = 0.2–0.5
-    instead of ``D_w`` at b = 0.3: lower EERs at 50–70 % on all four meshes in a 100-key scan,
-    and on the Horse with 1,000 keys at every level; 70 % against wrong-marked keys 0.014 →
-    0.011, still above 1e-2 (``configs/robust-heat-mesh-snr-tail-mean-horse.yaml``).
-  - ``statistic="tail-contrast"`` (detection only) subtracts the opposite tails' shares, which
-    grow as the labelled side's deviation shrinks: on the Horse with 1,000 keys, 70 % against
-    wrong-marked keys at 4.0e-3 (``configs/robust-heat-mesh-snr-tail-contrast-horse.yaml``).
-  - ``snr_margin_db="auto"`` aims the reference keys' mean SNR two standard errors above the
-    faithful mean.  With ``tail-contrast`` all four shipped meshes then meet the whole goal
-    under the full protocol (``configs/robust-goal.yaml``; per mesh
-    ``configs/robust-heat-mesh-snr-margin-<mesh>.yaml``), at +0.24 / +0.43 / +0.21 / +0.56 dB
-    against the faithful scheme on the same keys (Bunny / Foot / Dino / Horse).  It is not the
-    default because it is slow (a calibration of about a minute per mesh, seconds per key).
-
-* ``embedding="scale"`` (default): shrink the whole labelled side of ``d_r`` instead of
-  cutting its tail, at exactly the paper-faithful ``spoa``'s SNR (``snr_db="spoa"``), with
-  intervals of ``t = 0.7°`` and the detection threshold ``b = 0.3``.  With t = 1.4° it was
-  mixed against the cut; halving t made it far better (``configs/ablation-interval.yaml``).
-  Under Table 2's protocol (``configs/robust-short-intervals.yaml``: 1,000 correct + 1,000
-  wrong keys, Gaussian EER at 0/10/20/30/40/50/70 % decimation, wrong keys on the decimated
-  original / on a mesh marked with another key) it is at or below the paper's Table 2 at
-  every level 0–50 % on the Bunny, the Dino and the Horse, and ≤ 1e-2 at 70 % on the Bunny
-  (6.9e-4 / 3.5e-3); on the Foot it is better than the cut from 40 % on but worse below, and
-  short of the paper from 0 % (wrong-marked 4.8e-8 against 1e-9); with ``t_deg=0.35`` the
-  Foot meets it at every level 0–50 % but one (wrong-marked 0.015 at 50 %,
-  ``configs/robust-foot.yaml``).  ``embedding="cut"`` keeps the paper's rule (and then the
-  paper's t = 1.4°, b = 0.6).
+* the frame: area-weighted surface moments (``frame="area"``) instead of the vertex mean and
+  covariance, so that decimation, which changes the vertex density but hardly the surface,
+  leaves the axis in place (Sec. 5 suggests a frame of the solid);
+* the embedding: the whole labelled side of each interval's ``d_r`` is shrunk in one sparse
+  linear solve (``embedding="scale"``) instead of cutting its tail, at the paper-faithful
+  ``spoa``'s SNR;
+* shorter intervals and a lower detection threshold, and detection statistics that read every
+  threshold (``statistic``);
+* optionally a resolution-independent operator (``operator="heat"``, :mod:`meshmark.operators.heat`)
+  with corrections against the marked mesh's own reading (``refresh``).
 
 Every :class:`~meshmark.schemes.spoa.SPOA` parameter is accepted.
 """
@@ -91,11 +36,10 @@ from .spoa import SPOA
 #: ``scale``: shrink the whole labelled side; ``cut``: the paper's G1/G2 (move the tail into (0, bσ))
 EMBEDDINGS = ("scale", "cut")
 
-#: what detection scores: ``tail``, the paper's ``D_w`` (eq 26–27); ``spread``, the mean over
-#: intervals of ``w·log(σ_l / σ_r)`` (eq 17–18's side deviations; beyond the paper);
-#: ``tail-mean``, the mean of ``D_w`` over several thresholds ``b``; ``tail-contrast``, the same less
-#: the opposite tails' shares (both beyond the paper)
-STATISTICS = ("tail", "spread", "tail-mean", "tail-contrast")
+#: what detection scores: ``tail``, the paper's ``D_w`` (eq 26–27); ``tail-mean``, the mean of
+#: ``D_w`` over several thresholds ``b``; ``tail-contrast``, the same less the opposite tails'
+#: shares (both beyond the paper)
+STATISTICS = ("tail", "tail-mean", "tail-contrast")
 
 #: the statistics that average over ``thresholds``
 MULTI_THRESHOLD = ("tail-mean", "tail-contrast")
@@ -209,41 +153,28 @@ class SpoaRobust(SPOA):
         (G1/G2).
     t_deg, b : float
         As in :class:`~meshmark.schemes.spoa.SPOA`.  Defaults: ``t_deg = 0.7``, ``b = 0.3``
-        with ``"scale"`` (measured best, README "Beyond the paper"; with scaling ``b`` is only
+        with ``"scale"`` (measured best, ``docs/robust.md``; with scaling ``b`` is only
         the detection threshold), the paper's 1.4 and 0.6 with ``"cut"``.
-    strength : float in (0, max_strength]
+    strength : float in (0, 1]
         ``"scale"`` only: the share of each ``d_r`` removed (1 flattens the side); used when
         ``snr_db`` is None, and then the default for ``snr_db`` (if ``strength`` is given).
-    max_strength : float in [1, 4]
-        ``"scale"`` only: the largest strength allowed, also where ``snr_db`` would ask for
-        more.  1 (default): a side is at most flattened, and a mesh whose flattening costs less
-        than the target keeps the rest of its budget.  Above 1 (beyond the paper and the first
-        version of this scheme): the side is pushed past 0 to ``(1 − strength)·d_r`` of the
-        other sign, a margin that a reading with other weights or a decimated mesh must
-        cross before the vertex counts in the tail again.
-    hold : bool
-        ``"scale"`` only (beyond the paper): solve for the other vertices of the labelled
-        intervals too, so that their ``d_r`` stays exactly as it was (neighbours' moves
-        included) while the labelled side shrinks; without it (default) the sides' moves lower
-        their neighbours' ``H`` and push some of them into the tail, more so the stronger the
-        shrink (``max_strength`` above 1).  Costs displacement, so at a fixed ``snr_db`` the
-        strength is lower.
+        A side is at most flattened: a mesh whose flattening costs less than the ``snr_db``
+        target keeps the rest of its budget.
     snr_db : float, "spoa", "spoa-mesh" or None
         ``"scale"`` only: choose ``strength`` so that the watermark's SNR (eq 30) is this
-        (displacement is linear in ``strength``, so this is exact; strength is capped at
-        ``max_strength``).  ``"spoa"`` (the default unless ``strength`` is given): the SNR that the paper's
+        (displacement is linear in ``strength``, so this is exact; strength is capped at 1).
+        ``"spoa"`` (the default unless ``strength`` is given): the SNR that the paper's
         ``spoa`` with its defaults (t = 1.4°, b = 0.6, ring-1 mean, vertex frame, tail cut)
         reaches on this mesh with this key, so that the distortion is matched by
         construction (one extra embedding).  ``"spoa-mesh"`` (beyond the paper): match the
         faithful scheme's SNR on average over keys instead of key by key.  One amount of
-        marking is chosen per mesh: the strength up to ``max_strength``, then corrections
-        (``refresh``), the last in part.  It is the amount whose mean SNR (in dB) over
-        :data:`MESH_SNR_KEYS` reference keys equals the faithful scheme's mean SNR over the
-        same keys, computed once per mesh and embedding setting (settings that differ only in
-        what detection reads, ``b``, ``statistic`` and ``thresholds``, share it).  Every key is
-        then marked by the same amount, at its own cost in SNR.  With ``"spoa"`` the share of
-        the corrections that a key's budget allows differs from key to key, and so does its
-        detection ratio.
+        marking is chosen per mesh: the strength up to 1, then corrections (``refresh``), the
+        last in part.  It is the amount whose mean SNR (in dB) over :data:`MESH_SNR_KEYS`
+        reference keys equals the faithful scheme's mean SNR over the same keys, computed once
+        per mesh and embedding setting (settings that differ only in what detection reads,
+        ``b``, ``statistic`` and ``thresholds``, share it).  Every key is then marked by the
+        same amount, at its own cost in SNR.  With ``"spoa"`` the share of the corrections that
+        a key's budget allows differs from key to key, and so does its detection ratio.
         None: use ``strength``.
     snr_margin_db : float or "auto"
         ``snr_db="spoa-mesh"`` only (beyond the paper): aim the reference keys' mean SNR this
@@ -252,26 +183,20 @@ class SpoaRobust(SPOA):
         side.  ``"auto"``: :data:`AUTO_MARGIN_ERRORS` standard errors of the reference keys'
         mean SNR difference to the faithful scheme (at the amount without margin), so that
         the mean of other keys is no lower with about 98 % confidence.
-    statistic : {"tail", "spread", "tail-mean", "tail-contrast"}
+    statistic : {"tail", "tail-mean", "tail-contrast"}
         What detection scores.  ``"tail"`` (default): the paper's ``D_w``, the mean tail
-        share beyond ``b·σ`` (eq 26–27; lower = more marked).  ``"spread"`` (beyond the
-        paper): the mean over usable intervals of ``w_m · (log σ_l − log σ_r)``, the log
-        ratio of the side deviations of eq 17–18 (higher = more marked; ``b`` takes no
-        part).  The scale embedding shrinks the labelled side's deviation by
-        ``1 − strength``, which this reads directly, from every vertex of the interval
-        rather than from a count beyond a threshold.  ``DetectionResult.ratio`` then holds
-        this statistic.  ``"tail-mean"`` (beyond the paper): the mean of ``D_w`` over the
-        thresholds ``b`` in ``thresholds`` (lower = more marked).  The scale embedding
-        shrinks the whole labelled side, so the shares beyond every threshold fall; their
-        mean weighs each vertex by how far past ``σ`` it lies instead of one cut at ``b``.
-        ``b`` itself takes no part in detection then.  ``"tail-contrast"`` (beyond the
-        paper): as ``"tail-mean"``, less the same mean of the opposite tails' shares: the
-        members of the unlabelled side beyond ``b`` times the labelled side's deviation
-        (``d_r < −bσ_r`` where eq 26 counts ``d_r > bσ_l``, and the reverse), over the
-        intervals whose sides both have a deviation (lower = more marked).  The scale
-        embedding shrinks the labelled side's deviation, so the opposite tail grows as the
-        labelled one shrinks: one change read twice, while much of the roughness that moves
-        both tails of an interval alike cancels.
+        share beyond ``b·σ`` (eq 26–27; lower = more marked).  ``"tail-mean"`` (beyond the
+        paper): the mean of ``D_w`` over the thresholds ``b`` in ``thresholds`` (lower = more
+        marked).  The scale embedding shrinks the whole labelled side, so the shares beyond
+        every threshold fall; their mean weighs each vertex by how far past ``σ`` it lies
+        instead of one cut at ``b``.  ``b`` itself takes no part in detection then.
+        ``"tail-contrast"`` (beyond the paper): as ``"tail-mean"``, less the same mean of the
+        opposite tails' shares: the members of the unlabelled side beyond ``b`` times the
+        labelled side's deviation (``d_r < −bσ_r`` where eq 26 counts ``d_r > bσ_l``, and the
+        reverse), over the intervals whose sides both have a deviation (lower = more marked).
+        The scale embedding shrinks the labelled side's deviation, so the opposite tail grows
+        as the labelled one shrinks: one change read twice, while much of the roughness that
+        moves both tails of an interval alike cancels.
     thresholds : sequence of float
         ``statistic="tail-mean"`` or ``"tail-contrast"`` only: the values of ``b`` averaged,
         each in (0, 10];
@@ -309,8 +234,6 @@ class SpoaRobust(SPOA):
         snr_db: float | str | None = _UNSET,
         statistic: str = "tail",
         refresh: int = 0,
-        max_strength: float = 1.0,
-        hold: bool = False,
         thresholds=_UNSET,
         snr_margin_db=_UNSET,
         **params,
@@ -328,23 +251,15 @@ class SpoaRobust(SPOA):
         if snr_db is _UNSET:
             snr_db = None if strength is not _UNSET else defaults["snr_db"]
         strength = 0.75 if strength is _UNSET else strength
-        if not (_is_number(max_strength) and 1 <= max_strength <= 4):
-            raise ConfigError(f"spoa-robust: max_strength must be a number in [1, 4], got {max_strength!r}")
-        if not 0 < strength <= max_strength:
-            raise ConfigError(
-                f"spoa-robust: strength must be in (0, max_strength] = (0, {max_strength:g}], "
-                f"got {strength!r}"
-            )
+        if not (_is_number(strength) and 0 < strength <= 1):
+            raise ConfigError(f"spoa-robust: strength must be in (0, 1], got {strength!r}")
         if snr_db not in (None, *SNR_MATCHES) and not (_is_number(snr_db) and math.isfinite(snr_db)):
             raise ConfigError(
                 f"spoa-robust: snr_db must be a finite number of dB, 'spoa' or 'spoa-mesh', got {snr_db!r}"
             )
         if not isinstance(refresh, (int, np.integer)) or isinstance(refresh, bool) or not 0 <= refresh <= 10:
             raise ConfigError(f"spoa-robust: refresh must be an integer in 0..10, got {refresh!r}")
-        if not isinstance(hold, (bool, np.bool_)):
-            raise ConfigError(f"spoa-robust: hold must be true or false, got {hold!r}")
-        scale_only = {"hold": hold, "max_strength": max_strength != 1, "refresh": bool(refresh),
-                      "snr_db": snr_db is not None}
+        scale_only = {"refresh": bool(refresh), "snr_db": snr_db is not None}
         for option, given in scale_only.items():
             if embedding == "cut" and given:
                 raise ConfigError(f"spoa-robust: {option} applies only to embedding='scale'")
@@ -354,10 +269,7 @@ class SpoaRobust(SPOA):
             snr_db=snr_db if snr_db in (None, *SNR_MATCHES) else float(snr_db),
             statistic=statistic,
             refresh=int(refresh),
-            max_strength=float(max_strength),
-            hold=bool(hold),
         )
-        self.higher_is_marked = statistic == "spread"
         if statistic in MULTI_THRESHOLD:
             chosen = DEFAULT_THRESHOLDS if thresholds is _UNSET else thresholds
             self._params["thresholds"] = _thresholds(chosen)
@@ -388,21 +300,8 @@ class SpoaRobust(SPOA):
     def ratios_by_orientation(self, prepared, keys) -> np.ndarray:
         if self._params["statistic"] == "tail":
             return super().ratios_by_orientation(prepared, keys)
-        if self._params["statistic"] in MULTI_THRESHOLD:
-            contrast = self._params["statistic"] == "tail-contrast"
-            return self._tail_ratios(prepared, keys, self._params["thresholds"], contrast).mean(axis=0)
-        keys = list(keys)
-        starts, w, key_of = self._concatenated_intervals(keys)
-        out = np.full((len(keys), 2), np.nan)
-        for o in (0, 1):
-            lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(prepared.theta_sorted[o], prepared.prefix,
-                                                                   starts, o)
-            use = self._usable(hi - lo, n_neg, n_pos, w) & (n_neg >= 2) & (n_pos >= 2) & (s_l > 0) & (s_r > 0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                spread = w[use] * (np.log(s_l[use]) - np.log(s_r[use]))  # eq 17–18's σ, side against side
-                n_int = np.bincount(key_of[use], minlength=len(keys))
-                out[:, o] = np.bincount(key_of[use], weights=spread, minlength=len(keys)) / n_int
-        return out
+        contrast = self._params["statistic"] == "tail-contrast"
+        return self._tail_ratios(prepared, keys, self._params["thresholds"], contrast).mean(axis=0)
 
     def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
         if self._params["embedding"] == "cut":
@@ -414,13 +313,12 @@ class SpoaRobust(SPOA):
         return float(SPOA().embed(mesh, key)[1].snr_db)
 
     def _flattening(self, V: np.ndarray, F: np.ndarray, op, starts: np.ndarray, w: np.ndarray, name: str,
-                    solve: bool = True, hold: bool = False):
+                    solve: bool = True):
         """``Δr`` that makes ``d_r`` 0 on every labelled side (eq 16, neighbours' moves included;
         None unless ``solve``) and the vertices it moves; the side vertices, ``r``, the sides'
-        ``d_r`` and the frame of the mesh ``(V, F)`` read with ``op``.  ``hold``: the other
-        vertices of the labelled intervals move too, so that their ``d_r`` stays as it was."""
+        ``d_r`` and the frame of the mesh ``(V, F)`` read with ``op``."""
         frame = self._frame(V, F, name)
-        r, _, H, _, _, member = self._members(V, F, frame, op, starts, w)
+        r, _, H, _, member = self._members(V, frame, op, starts, w)
         d = r - H  # eq 16
         inside = member >= 0
         labelled = w[np.where(inside, member, 0)] * d > 0
@@ -428,9 +326,6 @@ class SpoaRobust(SPOA):
         if side.size == 0:
             raise InsufficientVerticesError(f"{name}: no vertex lies in a labelled SPOA interval")
         moved, change = side, -d[side]
-        if hold:
-            other = np.flatnonzero(inside & ~labelled)
-            moved, change = np.concatenate((side, other)), np.concatenate((change, np.zeros(other.size)))
         full = _solve_side(op, moved, change, name) if solve else None
         return full, moved, side, r, d[side], frame
 
@@ -444,7 +339,7 @@ class SpoaRobust(SPOA):
         shrink moved and the original's frame."""
         p = self._params
         full, moved, side, r, d_side, frame = self._flattening(mesh.vertices, mesh.faces, op, starts, w,
-                                                               mesh.name, hold=p["hold"])
+                                                               mesh.name)
         strength = strength_for(full)
         V = mesh.vertices.copy()
         radial_move(V, moved, r[moved] + strength * full, frame.centre, frame)
@@ -462,10 +357,10 @@ class SpoaRobust(SPOA):
             yield V, strength, moved, frame
 
     def _marked_by_amount(self, mesh: Mesh, op, starts: np.ndarray, w: np.ndarray, amount: float):
-        """``snr_db="spoa-mesh"``: the vertices marked by ``amount`` (the strength up to
-        ``max_strength``, the rest in corrections, the last in part); with the strength, the
-        corrections made, the vertices the shrink moved and the original's frame."""
-        stages = self._stages(mesh, op, starts, w, lambda full: min(amount, self._params["max_strength"]))
+        """``snr_db="spoa-mesh"``: the vertices marked by ``amount`` (the strength up to 1, the
+        rest in corrections, the last in part); with the strength, the corrections made, the
+        vertices the shrink moved and the original's frame."""
+        stages = self._stages(mesh, op, starts, w, lambda full: min(amount, 1.0))
         V, strength, moved, frame = next(stages)
         extra, done = amount - strength, 0
         while done < extra:
@@ -489,7 +384,7 @@ class SpoaRobust(SPOA):
                 return p["strength"]
             # eq 30: SNR = 10 log10(Σ|v|² / Σ Δr²), Δr linear in strength
             needed = math.sqrt(signal / (float(np.sum(full * full)) * 10 ** (target / 10)))
-            return min(p["max_strength"], needed)
+            return min(1.0, needed)
 
         stages = self._stages(mesh, op, starts, w, strength_for)
         V, strength, moved, frame = next(stages)
@@ -515,7 +410,7 @@ class SpoaRobust(SPOA):
         settings = (MESH_SNR_KEYS, repr(sorted(embedding.items())))
         if settings in cache:
             return cache[settings]
-        top_strength, refresh = self._params["max_strength"], self._params["refresh"]
+        top_strength, refresh = 1.0, self._params["refresh"]
         signal = float(np.sum(mesh.vertices * mesh.vertices))
         keys = [f"spoa-mesh-reference-{i}" for i in range(MESH_SNR_KEYS)]
         faithful = np.array([self._faithful_snr(mesh, key) for key in keys])

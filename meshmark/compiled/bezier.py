@@ -1,0 +1,253 @@
+"""The least-squares Bezier patch of eq 12–14 compiled with numba (see :mod:`meshmark.compiled`):
+the arithmetic of :func:`meshmark.operators.bezier_fit.patch_rows`, one vertex at a time, and the depth-k
+neighbourhood as a breadth-first search.  The neighbours are read in the order the search finds
+them, not ascending as the numpy code reads them, so the sums differ from numpy's in their last
+bits (``H`` agrees to ~1e-15 relative; ``tests/test_surface_operators.py``).  That is why
+:class:`meshmark.operators.bezier.BezierOperator` runs this kernel whenever numba can be
+imported (not by the size rules of the other kernels): within one installation every embedding
+gets the same weights.
+
+Imported only when needed; the compiled code is cached on disk, next to this file, after the
+first use.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..operators.bezier_fit import GRID, MOMENTS, N_COEF, POLE
+
+
+@njit(cache=True)
+def _ring(indptr, indices, i, depth, seen, queue):
+    """Breadth-first search from ``i`` to ``depth`` edges: the vertices found (``i`` excluded) in
+    ``queue[1:tail]``, in the order found; returns ``tail``.  ``seen`` holds, per vertex, the last
+    search that found it."""
+    seen[i] = i
+    queue[0] = i
+    head, tail = 0, 1
+    for _ in range(depth):
+        stop = tail  # expand this level only
+        while head < stop:
+            v = queue[head]
+            head += 1
+            for e in range(indptr[v], indptr[v + 1]):
+                w = indices[e]
+                if seen[w] != i:
+                    seen[w] = i
+                    queue[tail] = w
+                    tail += 1
+    return tail
+
+
+@njit(cache=True)
+def ring_support(indptr, indices, depth):
+    """Vertices within ``depth`` edges of each vertex, itself excluded: CSR ``(indptr, indices)``,
+    each row in the order the search finds it."""
+    n = indptr.size - 1
+    seen = np.full(n, -1, np.int64)
+    queue = np.empty(n, np.int64)
+    out_ptr = np.zeros(n + 1, np.int64)
+    capacity = max(16, 40 * n)
+    out = np.empty(capacity, np.int32)
+    used = 0
+    for i in range(n):
+        tail = _ring(indptr, indices, i, depth, seen, queue)
+        if used + tail - 1 > capacity:
+            capacity = 2 * (used + tail)
+            grown = np.empty(capacity, np.int32)
+            grown[:used] = out[:used]
+            out = grown
+        for a in range(1, tail):
+            out[used] = queue[a]
+            used += 1
+        out_ptr[i + 1] = used
+    return out_ptr, out[:used].copy()
+
+
+@njit(cache=True)
+def _dot3(a0, a1, a2, b0, b1, b2):
+    return (a0 * b0 + a1 * b1) + a2 * b2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom, M, L, inverse, z, coef,
+         weights_out):
+    """The patch of vertex ``i`` over its ``m`` neighbours ``nbr[:m]``: ``(ok, H)``; with
+    ``want_weights`` the weights ``g_k`` go to ``weights_out[:m]`` and the along-ray coordinates
+    stay in ``along[:m]``."""
+    if m < N_COEF:
+        return False, 0.0
+    p0, p1, p2 = points[i, 0], points[i, 1], points[i, 2]
+    r = np.sqrt(_dot3(p0, p1, p2, p0, p1, p2))
+    if not (np.isfinite(r) and r > 0):
+        return False, 0.0
+    u0, u1, u2 = p0 / r, p1 / r, p2 / r
+    ax, ay, az = abs(u0), abs(u1), abs(u2)
+    if ax <= ay and ax <= az:
+        a0, a1, a2 = 0.0, u2, -u1
+    elif ay <= az:
+        a0, a1, a2 = -u2, 0.0, u0
+    else:
+        a0, a1, a2 = u1, -u0, 0.0
+    norm = np.sqrt(_dot3(a0, a1, a2, a0, a1, a2))
+    a0, a1, a2 = a0 / norm, a1 / norm, a2 / norm
+    b0 = u1 * a2 - u2 * a1
+    b1 = u2 * a0 - u0 * a2
+    b2 = u0 * a1 - u1 * a0
+    spread = 0.0
+    for k in range(m):
+        j = nbr[k]
+        P0, P1, P2 = points[j, 0], points[j, 1], points[j, 2]
+        x[k] = _dot3(P0, P1, P2, a0, a1, a2)
+        y[k] = _dot3(P0, P1, P2, b0, b1, b2)
+        along[k] = _dot3(P0, P1, P2, u0, u1, u2)
+        spread += x[k] * x[k] + y[k] * y[k]
+    f0 = _dot3(a0, a1, a2, axes[0, 0], axes[0, 1], axes[0, 2])
+    f1 = _dot3(b0, b1, b2, axes[0, 0], axes[0, 1], axes[0, 2])
+    if not np.sqrt(f0 * f0 + f1 * f1) >= POLE:
+        f0 = _dot3(a0, a1, a2, axes[1, 0], axes[1, 1], axes[1, 2])
+        f1 = _dot3(b0, b1, b2, axes[1, 0], axes[1, 1], axes[1, 2])
+    nv = np.sqrt(f0 * f0 + f1 * f1)
+    cos, sin = f0 / nv, f1 / nv
+    unit = 1.0 / np.sqrt(spread / m)
+    for a in range(MOMENTS):
+        for b in range(MOMENTS):
+            mom[a, b] = 0.0
+    x_lo = np.inf
+    x_hi = -np.inf
+    y_lo = np.inf
+    y_hi = -np.inf
+    for k in range(m):
+        X = (cos * x[k] + sin * y[k]) * unit
+        Y = (cos * y[k] - sin * x[k]) * unit
+        x_lo = min(x_lo, X)
+        x_hi = max(x_hi, X)
+        y_lo = min(y_lo, Y)
+        y_hi = max(y_hi, Y)
+        X2 = X * X
+        X3 = X2 * X
+        Y2 = Y * Y
+        Y3 = Y2 * Y
+        xp[k, 0], xp[k, 1], xp[k, 2], xp[k, 3] = 1.0, X, X2, X3
+        yp[k, 0], yp[k, 1], yp[k, 2], yp[k, 3] = 1.0, Y, Y2, Y3
+        xs = (1.0, X, X2, X3, X2 * X2, X2 * X3, X3 * X3)
+        ys = (1.0, Y, Y2, Y3, Y2 * Y2, Y2 * Y3, Y3 * Y3)
+        for a in range(MOMENTS):
+            xa = xs[a]
+            for b in range(MOMENTS):
+                mom[a, b] += xa * ys[b]
+    if not (x_lo < 0 and x_hi > 0 and y_lo < 0 and y_hi > 0):
+        return False, 0.0
+    for A in range(N_COEF):
+        for B in range(N_COEF):
+            M[A, B] = mom[A // GRID + B // GRID, A % GRID + B % GRID]
+    trace = 0.0
+    for A in range(N_COEF):
+        trace += M[A, A]
+    lam = ridge * (trace / N_COEF)
+    for A in range(N_COEF):
+        if A // GRID == GRID - 1 or A % GRID == GRID - 1:
+            M[A, A] += lam
+    for j in range(N_COEF):  # Cholesky, M = L Lᵀ
+        d = M[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0:
+            return False, 0.0
+        pivot = np.sqrt(d)
+        L[j, j] = pivot
+        inverse[j] = 1.0 / pivot
+        for i2 in range(j + 1, N_COEF):
+            v = M[i2, j]
+            for k in range(j):
+                v -= L[i2, k] * L[j, k]
+            L[i2, j] = v * inverse[j]
+    for j in range(N_COEF):  # y = M⁻¹ e₀
+        v = 1.0 if j == 0 else 0.0
+        for k in range(j):
+            v -= L[j, k] * z[k]
+        z[j] = v * inverse[j]
+    for j in range(N_COEF - 1, -1, -1):
+        v = z[j]
+        for k in range(j + 1, N_COEF):
+            v -= L[k, j] * coef[k]
+        coef[j] = v * inverse[j]
+    h = 0.0
+    for k in range(m):
+        g = 0.0
+        for a in range(GRID):
+            inner = 0.0
+            for b in range(GRID):
+                inner += yp[k, b] * coef[GRID * a + b]
+            g += xp[k, a] * inner
+        h += g * along[k]
+        if want_weights:
+            weights_out[k] = g
+    return True, h
+
+
+@njit(cache=True, error_model="numpy")
+def _buffers(width):
+    return (np.empty(width), np.empty(width), np.empty(width), np.empty((width, GRID)),
+            np.empty((width, GRID)), np.empty((MOMENTS, MOMENTS)), np.empty((N_COEF, N_COEF)),
+            np.zeros((N_COEF, N_COEF)), np.empty(N_COEF), np.empty(N_COEF), np.empty(N_COEF))
+
+
+@njit(cache=True, error_model="numpy")
+def patch_csr(points, axes, indptr, indices, rows, ridge):
+    """The patch of each of ``rows`` over its CSR neighbours: ``(H, ok, weights, along)``, the
+    last two flat in the CSR order of ``rows``' neighbours (``indptr`` of ``rows`` in turn)."""
+    c = rows.size
+    width = 1
+    total = 0
+    for q in range(c):
+        size = indptr[rows[q] + 1] - indptr[rows[q]]
+        width = max(width, size)
+        total += size
+    x, y, along, xp, yp, mom, M, L, inverse, z, coef = _buffers(width)
+    H = np.zeros(c)
+    ok = np.zeros(c, np.bool_)
+    weights = np.zeros(total)
+    along_out = np.zeros(total)
+    base = 0
+    for q in range(c):
+        i = rows[q]
+        lo = indptr[i]
+        m = indptr[i + 1] - lo
+        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, True, x, y, along, xp, yp, mom, M, L,
+                       inverse, z, coef, weights[base:base + m])
+        if good:
+            H[q] = h
+            ok[q] = True
+            along_out[base:base + m] = along[:m]
+        else:
+            weights[base:base + m] = 0.0
+        base += m
+    return H, ok, weights, along_out
+
+
+@njit(cache=True, error_model="numpy")
+def patch_rings(points, axes, indptr, indices, depth, ridge):
+    """``H`` of every vertex from the patch over its depth-``depth`` neighbours, searched from the
+    ring-1 CSR: ``(H, ok)`` (no weights, no neighbour lists kept)."""
+    n = indptr.size - 1
+    seen = np.full(n, -1, np.int64)
+    queue = np.empty(n, np.int64)
+    H = np.zeros(n)
+    ok = np.zeros(n, np.bool_)
+    width = 64
+    x, y, along, xp, yp, mom, M, L, inverse, z, coef = _buffers(width)
+    dummy = np.empty(0)
+    for i in range(n):
+        tail = _ring(indptr, indices, i, depth, seen, queue)
+        m = tail - 1
+        if m > width:
+            width = 2 * m
+            x, y, along, xp, yp, mom, M, L, inverse, z, coef = _buffers(width)
+        good, h = _fit(points, axes, i, queue[1:tail], m, ridge, False, x, y, along, xp, yp, mom, M, L,
+                       inverse, z, coef, dummy)
+        H[i] = h
+        ok[i] = good
+    return H, ok

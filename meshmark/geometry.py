@@ -1,0 +1,154 @@
+"""Geometry and connectivity of a triangle mesh, as plain arrays: edges, ring-k adjacency,
+degrees, vertex areas and the cotangent Laplacian.  Used by the neighbourhood operators, the
+schemes and the command line."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+
+def unique_edges(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh's undirected edges ``(u, v)`` with ``u < v``, each once, sorted.
+
+    Degenerate faces (a repeated vertex) add no self-loop.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u, v = unique_edges(np.array([[0, 1, 2], [2, 1, 3]]), 4)
+    >>> list(zip(u.tolist(), v.tolist()))
+    [(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)]
+    """
+    n = int(n_vertices)
+    kind = np.int32 if n * n < 2**31 else np.int64  # 32-bit keys sort ~1.5x faster
+    F = np.asarray(faces, dtype=kind).reshape(-1, 3)
+    if F.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    first = np.concatenate((a, b, c))
+    second = np.concatenate((b, c, a))
+    keys = np.minimum(first, second) * kind(n) + np.maximum(first, second)
+    keys.sort()  # np.unique is several times slower than sort + mask on numpy 2.x
+    keep = np.empty(keys.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(keys[1:], keys[:-1], out=keep[1:])
+    # np.compress, not keys[keep]: the mask alternates (most edges come twice), which makes
+    # boolean indexing ~3x slower (1.4 against 0.4 ms on the Bunny)
+    keys = np.compress(keep, keys)
+    u = keys // kind(n)
+    v = keys - u * kind(n)
+    proper = u != v
+    if not proper.all():
+        u, v = np.compress(proper, u), np.compress(proper, v)
+    return u.astype(np.int64), v.astype(np.int64)
+
+
+def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
+    """Symmetric ring-1 adjacency (CSR, int8 ones, empty diagonal) from triangle faces.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = vertex_adjacency(np.array([[0, 1, 2]]), 4)
+    >>> A.sum(axis=1).A1.tolist()
+    [2, 2, 2, 0]
+    """
+    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    n = int(n_vertices)
+    if F.size == 0:
+        return sp.csr_matrix((n, n), dtype=np.int8)
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    # Directed pairs row·n + col, sorted and deduplicated: that is CSR order already.
+    # (np.unique is several times slower than sort + mask on numpy 2.x.)
+    keys = np.concatenate((a * n + b, b * n + a, b * n + c, c * n + b, c * n + a, a * n + c))
+    keys.sort()
+    first = np.empty(keys.size, dtype=bool)
+    first[0] = True
+    np.not_equal(keys[1:], keys[:-1], out=first[1:])
+    keys = np.compress(first, keys)  # faster than keys[first] for this alternating mask
+    rows = keys // n
+    cols = keys - rows * n
+    off_diagonal = rows != cols  # degenerate faces repeat a vertex
+    rows, cols = rows[off_diagonal], cols[off_diagonal]
+    indptr = np.searchsorted(rows, np.arange(n + 1))
+    return sp.csr_matrix(
+        (np.ones(rows.size, dtype=np.int8), cols.astype(np.int32), indptr.astype(np.int32)),
+        shape=(n, n),
+    )
+
+
+def ring_adjacency(adjacency: sp.csr_matrix, depth: int) -> sp.csr_matrix:
+    """Vertices within ``depth`` edges of each vertex (itself excluded), as a 0/1 int8 CSR matrix
+    with ascending rows: the pattern of ``(A + I)^depth`` without its diagonal.
+
+    Stays in CSR throughout (a 556k-vertex mesh at depth 3: about 1 s and 40 MB).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = vertex_adjacency(np.array([[0, 1, 2], [2, 1, 3]]), 5)
+    >>> ring_adjacency(A, 2).sum(axis=1).A1.tolist()  # vertex 4 is in no face
+    [3, 3, 3, 3, 0]
+    """
+    n = adjacency.shape[0]
+    step = (adjacency.astype(np.int32) + sp.identity(n, dtype=np.int32, format="csr")).tocsr()
+    reach = step
+    for _ in range(depth - 1):
+        reach = reach @ step
+        reach.data[:] = 1  # path counts are not needed, only the pattern
+    reach.setdiag(0)
+    reach.eliminate_zeros()
+    reach.sort_indices()
+    return sp.csr_matrix((np.ones(reach.nnz, np.int8), reach.indices, reach.indptr), shape=(n, n))
+
+
+def degrees(adjacency: sp.csr_matrix) -> np.ndarray:
+    """Number of neighbours of each vertex."""
+    return np.diff(adjacency.indptr).astype(np.int64)
+
+
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """One third of the area of the faces around each vertex (the lumped mass; 1 for a point
+    cloud).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> vertex_areas(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]])).tolist()
+    [0.16666666666666666, 0.16666666666666666, 0.16666666666666666]
+    """
+    if faces.size == 0:
+        return np.ones(vertices.shape[0])
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1) / 3.0
+    return np.bincount(faces.ravel(), weights=np.repeat(area, 3), minlength=vertices.shape[0])
+
+
+def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
+    """The cotangent Laplacian ``L`` (positive semi-definite, rows sum to 0).
+
+    ``L[i, j] = −(cot α + cot β) / 2`` over the two angles opposite edge ``ij``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    >>> L = cotangent_laplacian(V, np.array([[0, 1, 2]]))
+    >>> bool(np.allclose(L.sum(axis=1), 0)), float(L[0, 1])  # the 45° angle at vertex 2: −cot/2
+    (True, -0.5)
+    """
+    n = vertices.shape[0]
+    rows, cols, weights = [], [], []
+    for k in range(3):
+        i, j, opposite = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
+        u, v = vertices[i] - vertices[opposite], vertices[j] - vertices[opposite]
+        twice_area = np.linalg.norm(np.cross(u, v), axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cot = np.where(twice_area > 0, np.einsum("ij,ij->i", u, v) / twice_area, 0.0)
+        rows += [i, j]
+        cols += [j, i]
+        weights += [0.5 * cot, 0.5 * cot]
+    off = sp.csr_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    return (sp.diags(np.asarray(off.sum(axis=1)).ravel()) - off).tocsr()
