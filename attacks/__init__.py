@@ -1,4 +1,4 @@
-"""Attack suite: similarity, reorder, noise, simplify, smooth, quantize, subdivide, crop,
+"""Attack suite: none, similarity, reorder, noise, simplify, smooth, quantize, subdivide, crop,
 remesh and file round trips, all behind one interface.
 
 Every attack is ``attack(mesh, level, *, seed=0, **params) -> (Mesh, facts)``; look one
@@ -10,14 +10,14 @@ Examples
 --------
 >>> import attacks
 >>> attacks.attack_names()[:4]
-['crop', 'file', 'noise', 'quantize']
+['crop', 'file', 'noise', 'none']
 >>> attacks.parse_attack_spec("smooth:10")
 ('smooth', 10)
 """
 
 from __future__ import annotations
 
-from . import decimation, geometric, signal_processing, surface  # noqa: F401  (registers the attacks)
+from . import decimation, geometric, identity, signal_processing, surface  # noqa: F401  (registers the attacks)
 from .base import (
     AttackFailedError,
     AttackInfo,
@@ -25,7 +25,6 @@ from .base import (
     apply_chain,
     attack_info,
     attack_names,
-    derive_seed,
     get_attack,
     parse_attack_spec,
     principal_axis_drift_deg,
@@ -33,6 +32,7 @@ from .base import (
 )
 from .decimation import simplify
 from .geometric import crop, reorder, similarity
+from .identity import none
 from .signal_processing import file, noise, quantize, smooth
 from .surface import remesh, subdivide
 
@@ -44,10 +44,10 @@ __all__ = [
     "attack_info",
     "attack_names",
     "crop",
-    "derive_seed",
     "file",
     "get_attack",
     "noise",
+    "none",
     "parse_attack_spec",
     "principal_axis_drift_deg",
     "quantize",

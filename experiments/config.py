@@ -54,7 +54,7 @@ from pydantic import (
 
 from meshmark.errors import ConfigError, MeshmarkError
 
-#: the pseudo-attack "no attack" (level 0), provided here if the attack suite has none
+#: the identity attack, a sweep's "no attack" (level 0)
 NONE_ATTACK = "none"
 #: attacks taken as deterministic when the registry does not say (seed-independent)
 DETERMINISTIC_FALLBACK = frozenset({"simplify", "subdivide", "remesh", "quantize", "smooth", "file"})
@@ -277,8 +277,6 @@ def resolve_mesh(spec: str, config_dir: Path) -> tuple[str, str]:
 
 def attack_is_deterministic(name: str, info: Any = None) -> bool:
     """Whether an attack's result does not depend on its seed (the registry's word first)."""
-    if name == NONE_ATTACK and info is None:
-        return True
     for attribute, deterministic_if in (("randomised", False), ("stochastic", False)):
         value = getattr(info, attribute, None)
         if isinstance(value, bool):
@@ -299,15 +297,8 @@ def resolve_attack(spec: AttackSpec) -> ResolvedAttack:
     """Validate an attack spec against the registry and normalise its levels."""
     registry = _attack_registry()
     names = list(registry.attack_names())
-    if spec.name == NONE_ATTACK and NONE_ATTACK not in names:
-        levels = [0] if spec.levels is None else spec.levels
-        if spec.params:
-            raise ConfigError(f"attack {NONE_ATTACK!r} takes no parameters")
-        if any(level not in (0, 0.0, None) for level in levels):
-            raise ConfigError(f"attack {NONE_ATTACK!r}: the only level is 0, got {levels!r}")
-        return ResolvedAttack(name=NONE_ATTACK, levels=[0], params={}, deterministic=True)
     if spec.name not in names:
-        known = ", ".join(sorted({*names, NONE_ATTACK}))
+        known = ", ".join(sorted(names))
         raise ConfigError(f"unknown attack {spec.name!r}; choose one of {known}")
     function = registry.get_attack(spec.name)
     info = getattr(function, "info", function)

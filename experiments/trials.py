@@ -36,7 +36,7 @@ from meshmark.errors import MeshmarkError
 from meshmark.keys import derive_seed, key_fingerprint
 from meshmark.mesh import Mesh
 
-from .config import NONE_ATTACK, import_plugins
+from .config import import_plugins
 from .serialise import jsonable
 
 #: kinds of trials, in the order rows are sorted
@@ -80,23 +80,9 @@ def load_mesh(path: str) -> Mesh:
 
 
 def apply_attack(mesh: Mesh, name: str, level: Any, seed: int, params: dict) -> tuple[Mesh, dict]:
-    """Run a registered attack, or the pseudo-attack ``none`` when the suite has none."""
+    """Run a registered attack (``none`` is the identity)."""
     import attacks
 
-    if name == NONE_ATTACK and NONE_ATTACK not in attacks.attack_names():
-        return mesh, {
-            "attack": NONE_ATTACK,
-            "level": level,
-            "seed": seed,
-            "n_vertices": mesh.n_vertices,
-            "n_faces": mesh.n_faces,
-            "reached": 0.0,
-            "reached_unit": "nothing",
-            "snr_db": math.inf,
-            "centred_snr_db": math.inf,
-            "axis_drift_deg": 0.0,
-            "seconds": 0.0,
-        }
     return attacks.apply_attack(mesh, name, level, seed=seed, **params)
 
 

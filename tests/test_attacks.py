@@ -78,6 +78,7 @@ REPRESENTATIVE = {
     "similarity": (2.0, {}),
     "reorder": (None, {}),
     "noise": (40.0, {}),
+    "none": (0, {}),
     "simplify": (0.3, {}),
     "smooth": (5, {}),
     "quantize": (7, {}),
@@ -89,6 +90,7 @@ REPRESENTATIVE = {
 
 BAD_LEVELS = {
     "similarity": [0.05, 11.0, "big"],
+    "none": [1, 0.5],
     "reorder": [1],
     "noise": [-1.0, 201.0],
     "simplify": [0.95, -0.1],
