@@ -14,7 +14,8 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	@# setuptools warns that an editable install reads the working tree: that is the point here
+	PYTHONWARNINGS='ignore:Editable installation' $(PY) -m pip install --quiet -e '.[all,dev]'
 	@# compile the numba kernels (cut passes, membership, ring-1 neighbourhood) once now: numba caches them
 	MESHMARK_COMPILED=always $(PY) -W ignore -c "import meshmark; meshmark.embed(meshmark.data.load('bunny-small'), key='compile-spoa-kernel', scheme='spoa')"
 	@touch $(STAMP)

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from meshmark.errors import require
+
 from .base import AttackFailedError
 
 
@@ -21,7 +23,7 @@ def run_filter(
     ``arguments`` may hold ``("percentage", x)`` tuples, turned into
     ``pymeshlab.PercentageValue(x)`` here so callers need not import pymeshlab.
     """
-    import pymeshlab
+    pymeshlab = require("pymeshlab", f"attack {attack!r}")
 
     converted = {
         key: pymeshlab.PercentageValue(value[1])

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from meshmark.errors import ConfigError
+from meshmark.errors import ConfigError, require
 from meshmark.mesh import Mesh
 
 from ._pymeshlab import run_filter
@@ -47,7 +47,7 @@ def _decimate(
     options: dict[str, Any],
 ) -> tuple[np.ndarray, np.ndarray]:
     if backend == "fast-simplification":
-        import fast_simplification
+        fast_simplification = require("fast_simplification", "attack 'simplify'")
 
         with _FAST_SIMPLIFICATION_LOCK:
             out_v, out_f = fast_simplification.simplify(

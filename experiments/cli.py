@@ -408,6 +408,12 @@ def main(argv: list[str] | None = None) -> int:
     except MeshmarkError as exc:
         print(f"meshmark: error: {exc}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as exc:  # an optional extra is not installed
+        from meshmark.errors import missing_extra
+
+        print(f"meshmark: error: {missing_extra(exc.name or 'a package', f'meshmark {args.command}')}",
+              file=sys.stderr)
+        return 2
     except OSError as exc:
         where = exc.filename or "meshmark"
         print(f"meshmark: error: {where}: {exc.strerror or exc}", file=sys.stderr)

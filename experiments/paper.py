@@ -89,8 +89,8 @@ def build_paper_dino():
 
     Examples
     --------
-    >>> mesh = build_paper_dino()  # doctest: +SKIP
-    >>> mesh.n_vertices, mesh.n_faces  # doctest: +SKIP
+    >>> mesh = build_paper_dino()
+    >>> mesh.n_vertices, mesh.n_faces
     (5497, 10994)
     """
     from attacks.decimation import _decimate

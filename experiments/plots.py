@@ -7,10 +7,9 @@ with the paper's ratio ``D_w`` on the left and the calibrated z-score on the rig
 Empirical points with ``P_fa = 0`` or ``P_fr = 0`` cannot be drawn on log axes; the
 legend gives the empirical EER instead (``0 (n=…)`` for separated samples).
 
-Example
--------
->>> redraw("results/smoke")  # doctest: +SKIP
-['results/smoke/figures/roc-bunny-small-simplify-wrong-original.png', ...]
+Example: after ``make smoke``, ``redraw("results/smoke")`` draws the figures of that run again
+and returns their paths (``results/smoke/figures/roc-bunny-small-simplify-wrong-original.png``,
+...).
 """
 
 from __future__ import annotations

@@ -28,8 +28,11 @@ versions, seeds, timings, machine).
 
 Example
 -------
->>> summary = run("configs/smoke.yaml", executor="serial", progress=False)  # doctest: +SKIP
->>> summary["n_rows"]  # doctest: +SKIP
+>>> import tempfile
+>>> summary = run("configs/smoke.yaml", executor="serial", out_dir=tempfile.mkdtemp(), progress=False,
+...               verbose=False, figures=False)
+>>> summary["n_rows"], summary["rows_by_kind"]["correct"]
+(120, 40)
 """
 
 from __future__ import annotations

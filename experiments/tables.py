@@ -46,7 +46,9 @@ def _finite(values: pd.Series) -> np.ndarray:
     return x[np.isfinite(x)]
 
 
-def _eer_columns(h1: np.ndarray, h0: np.ndarray, prefix: str) -> dict[str, Any]:
+def _eer_columns(h1: np.ndarray, h0: np.ndarray, prefix: str, missed: int = 0) -> dict[str, Any]:
+    """EER columns of one comparison; ``missed`` correct keys that could not be scored count as
+    rejected at every threshold (in the empirical statistics as a score below every other)."""
     out = {
         f"eer_emp_{prefix}": math.nan,
         f"eer_emp_{prefix}_lo": math.nan,
@@ -56,10 +58,14 @@ def _eer_columns(h1: np.ndarray, h0: np.ndarray, prefix: str) -> dict[str, Any]:
     }
     if h1.size < 2 or h0.size < 2:
         return out
-    out[f"eer_emp_{prefix}"] = roc.empirical_eer(h1, h0)
-    out[f"eer_emp_{prefix}_lo"], out[f"eer_emp_{prefix}_hi"] = roc.eer_confidence_interval(h1, h0)
-    out[f"eer_gauss_{prefix}"] = roc.gaussian_eer(h1, h0)
-    out[f"auc_{prefix}"] = roc.auc(h1, h0)
+    full = h1
+    if missed:
+        below = min(float(h1.min()), float(h0.min())) - 1.0
+        full = np.concatenate((h1, np.full(missed, below)))
+    out[f"eer_emp_{prefix}"] = roc.empirical_eer(full, h0)
+    out[f"eer_emp_{prefix}_lo"], out[f"eer_emp_{prefix}_hi"] = roc.eer_confidence_interval(full, h0)
+    out[f"eer_gauss_{prefix}"] = roc.gaussian_eer(h1, h0, missed=missed)
+    out[f"auc_{prefix}"] = roc.auc(full, h0)
     return out
 
 
@@ -92,13 +98,17 @@ def summarise(trials: pd.DataFrame, paper: str | None = None) -> pd.DataFrame:
         row: dict[str, Any] = {name: first[name] for name in GROUP}
         row["scheme_params"] = first["scheme_params"]
         row["level_value"] = first["level_value"]
-        row["n_correct"] = int(np.isfinite(correct["raw_score"]).sum())
+        scored = np.isfinite(correct["raw_score"].to_numpy(dtype=np.float64))
+        row["n_correct"] = int(scored.sum())
+        # a correct key that could not be scored is a miss, in every EER
+        row["n_missed"] = int((~scored).sum())
         for kind, short in WRONG_KINDS.items():
             row[f"n_{short}"] = int(np.isfinite(by_kind.get(kind, empty)["raw_score"]).sum())
         for kind, short in WRONG_KINDS.items():
             wrong = by_kind.get(kind, empty)
             for score, column in SCORES.items():
-                row.update(_eer_columns(_finite(correct[column]), _finite(wrong[column]), f"{score}_{short}"))
+                row.update(_eer_columns(_finite(correct[column]), _finite(wrong[column]), f"{score}_{short}",
+                                        missed=row["n_missed"]))
         for kind, short in (("correct", "c"), *WRONG_KINDS.items()):
             part = by_kind.get(kind, empty)
             row[f"ratio_mean_{short}"] = _mean(part["ratio"])
@@ -187,7 +197,7 @@ def _kind_table(table: pd.DataFrame, kind: str, short: str, settings_vary: bool,
         else "wrong keys on the attacked original (unmarked) mesh"
     )
     lines = ["", f"### H0 = {kind}: {what}", ""]
-    header = [*(["setting"] if settings_vary else []), "attack", "level", "n H1/H0",
+    header = [*(["setting"] if settings_vary else []), "attack", "level", "n H1/H0 (missed: not scored)",
               "EER emp (D_w) [95% CI]", "EER Gauss (D_w)", "EER emp (z)", "EER Gauss (z)",
               "D_w H1 / H0", *(["BER H1 / H0"] if with_bits else []), "SNR eq30 dB", "SNR ×2 dB",
               "vertices"]
@@ -197,9 +207,11 @@ def _kind_table(table: pd.DataFrame, kind: str, short: str, settings_vary: bool,
     lines.append("|" + "|".join("---" for _ in header) + "|")
     for _, row in table.iterrows():
         n1, n0 = int(row["n_correct"]), int(row[f"n_{short}"])
-        n = min(n1, n0)
+        missed = int(row.get("n_missed", 0) or 0)
+        n = min(n1 + missed, n0)
+        counts = f"{n1}+{missed} missed/{n0}" if missed else f"{n1}/{n0}"
         cells = [*([str(row["setting"])] if settings_vary else []),
-                 str(row["attack"]), str(row["level"]), f"{n1}/{n0}",
+                 str(row["attack"]), str(row["level"]), counts,
                  f"{format_eer(row[f'eer_emp_ratio_{short}'], n)} "
                  f"{_ci(row[f'eer_emp_ratio_{short}_lo'], row[f'eer_emp_ratio_{short}_hi'])}",
                  format_gauss(row[f"eer_gauss_ratio_{short}"]),

@@ -5,8 +5,8 @@ Schemes for Copyright Protection of 3D Mesh Objects", IEEE TVCG 11(5), 2005.
 
 >>> import meshmark
 >>> mesh = meshmark.data.load("bunny-small")
->>> marked, report = meshmark.embed(mesh, key="alice-2026", scheme="spoa")
->>> result = meshmark.detect(marked, key="alice-2026", scheme="spoa")
+>>> marked, report = meshmark.embed(mesh, key="alice-2026-Qx7-demo", scheme="spoa")
+>>> result = meshmark.detect(marked, key="alice-2026-Qx7-demo", scheme="spoa")
 >>> result.detected, result.score > result.threshold
 (True, True)
 """

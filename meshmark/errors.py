@@ -30,3 +30,40 @@ class InsufficientVerticesError(MeshmarkError):
 
 class ConfigError(MeshmarkError):
     """A parameter, scheme, operator or attack name is unknown or out of range."""
+
+
+class MissingExtraError(MeshmarkError, ImportError):
+    """A feature needs a package of an optional extra that is not installed."""
+
+
+#: the optional packages and the extra (``pip install 'meshmark[<extra>]'``) that brings each
+EXTRAS = {
+    "pymeshlab": "attacks", "fast_simplification": "attacks",
+    "pandas": "experiments", "pyarrow": "experiments", "matplotlib": "experiments",
+    "yaml": "experiments", "pydantic": "experiments", "tqdm": "experiments",
+    "numba": "fast", "dask": "dask", "distributed": "dask",
+}
+
+
+def missing_extra(module: str, feature: str) -> MissingExtraError:
+    """The one-line error for ``feature`` needing the missing ``module``.
+
+    Examples
+    --------
+    >>> print(missing_extra("pandas", "meshmark run"))
+    meshmark run needs pandas, which is not installed: pip install 'meshmark[experiments]'
+    """
+    top = module.split(".")[0]
+    extra = EXTRAS.get(top)
+    how = f"pip install 'meshmark[{extra}]'" if extra else f"pip install {top}"
+    return MissingExtraError(f"{feature} needs {top}, which is not installed: {how}")
+
+
+def require(module: str, feature: str):
+    """``import module``, or raise :func:`missing_extra`'s error for ``feature``."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise missing_extra(module, feature) from None

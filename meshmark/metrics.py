@@ -131,8 +131,9 @@ def hausdorff(mesh_a, mesh_b, relative: bool = True) -> float:
         d_ab = cKDTree(mesh_b.vertices).query(mesh_a.vertices)[0].max()
         d_ba = cKDTree(mesh_a.vertices).query(mesh_b.vertices)[0].max()
         return float(max(d_ab, d_ba) / diag)
-    import pymeshlab
+    from .errors import require
 
+    pymeshlab = require("pymeshlab", "hausdorff")
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(mesh_a.vertices, mesh_a.faces))
     ms.add_mesh(pymeshlab.Mesh(mesh_b.vertices, mesh_b.faces))

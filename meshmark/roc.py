@@ -251,7 +251,7 @@ def auc(h1, h0) -> float:
 
 
 # ---- Gaussian fit (eq 33) -------------------------------------------------------------------
-def gaussian_eer(h1, h0, *, absolute: bool = False) -> float:
+def gaussian_eer(h1, h0, *, absolute: bool = False, missed: int = 0) -> float:
     """Gaussian EER ``Φ(−(μ1 − μ0) / (σ0 + σ1))`` (eq 33 with its orientation fixed).
 
     Means and standard deviations (``ddof=1``) are fitted to the two samples.  See the
@@ -262,20 +262,50 @@ def gaussian_eer(h1, h0, *, absolute: bool = False) -> float:
     absolute : bool
         Use ``|μ1 − μ0|`` (an EER of at most ½ whatever the orientation).  By default
         the sign is kept, so wrongly oriented scores give an EER above ½.
+    missed : int
+        Correct keys that could not be scored (not in ``h1``): they are rejected at every
+        threshold, so ``P_fr(T) = m + (1 − m)·Φ((T − μ1)/σ1)`` with ``m`` their share, and the
+        EER is where that meets ``P_fa(T)`` (never below ``m``; found by bisection).
 
     Examples
     --------
     >>> round(gaussian_eer([1.0, 3.0], [-1.0, 1.0]), 4)  # μ1 − μ0 = 2, σ0 = σ1 = √2
     0.2398
+    >>> round(gaussian_eer([10.0, 11.0, 10.5, 10.2], [0.0, 1.0, 0.5], missed=1), 6)  # 1 of 5 keys missed
+    0.2
     """
     s1, s0 = _samples(h1, h0)
     mu1, sigma1 = _moments(s1)
     mu0, sigma0 = _moments(s0)
     separation = abs(mu1 - mu0) if absolute else mu1 - mu0
     spread = sigma0 + sigma1
+    if missed:
+        return _gaussian_eer_with_misses(mu1 if not absolute or mu1 >= mu0 else 2 * mu0 - mu1, sigma1, mu0,
+                                         sigma0, missed / (missed + s1.size))
     if spread == 0.0:
         return 0.0 if separation > 0 else (0.5 if separation == 0 else 1.0)
     return float(ndtr(-separation / spread))
+
+
+def _gaussian_eer_with_misses(mu1: float, sigma1: float, mu0: float, sigma0: float, share: float) -> float:
+    """EER of the Gaussian fits when a share of the correct keys is rejected at every threshold."""
+
+    def p_fa(t: float) -> float:
+        return float(ndtr(-(t - mu0) / sigma0)) if sigma0 > 0 else float(t < mu0)
+
+    def p_fr(t: float) -> float:
+        scored = float(ndtr((t - mu1) / sigma1)) if sigma1 > 0 else float(t >= mu1)
+        return share + (1.0 - share) * scored
+
+    span = max(abs(mu1), abs(mu0), 1.0) + 50.0 * (sigma0 + sigma1 + 1e-300)
+    lo, hi = min(mu0, mu1) - span, max(mu0, mu1) + span  # P_fa − P_fr falls from +(1 − m) to −1
+    for _ in range(200):
+        middle = 0.5 * (lo + hi)
+        if p_fa(middle) > p_fr(middle):
+            lo = middle
+        else:
+            hi = middle
+    return 0.5 * (p_fa(lo) + p_fr(hi))
 
 
 def gaussian_roc(h1, h0, p_fa):

@@ -1,16 +1,12 @@
-"""Shared fixtures: shipped meshes, and the sibling ../shared/meshes when present."""
+"""Shared fixtures: shipped meshes, and helpers for similarity transforms and radial moves."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import meshmark
 from meshmark import data
-
-SHARED_MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 
 
 @pytest.fixture(scope="session")
@@ -21,13 +17,6 @@ def bunny() -> meshmark.Mesh:
 @pytest.fixture(scope="session")
 def small_bunny() -> meshmark.Mesh:
     return data.load("bunny-small")
-
-
-@pytest.fixture(scope="session")
-def shared_meshes() -> Path:
-    if not SHARED_MESHES.is_dir():
-        pytest.skip("../shared/meshes is not present")
-    return SHARED_MESHES
 
 
 def random_similarity(rng: np.random.Generator, scale: float):

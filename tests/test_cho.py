@@ -12,7 +12,7 @@ from meshmark.errors import ConfigError, InsufficientVerticesError
 from meshmark.schemes import get_scheme, scheme_names
 from meshmark.schemes.cho import ChoMean, ChoVariance, bin_vertex_norms
 
-KEY = "alice-2026"
+KEY = "alice-2026-Qx7-cho"
 METHODS = ["cho-1", "cho-2"]
 
 

@@ -104,11 +104,14 @@ def test_a_bad_compiled_mode_is_a_config_error(small_bunny, monkeypatch):
 
 
 def test_without_numba_numpy_runs(small_bunny, monkeypatch):
+    from meshmark.errors import MissingExtraError
+
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
-    with pytest.warns(RuntimeWarning, match="compiled kernels are unavailable"):
-        assert compiled.available.__wrapped__() is False
+    assert compiled.available.__wrapped__() is False  # quietly: the numpy code gives the same results
+    monkeypatch.setenv("MESHMARK_COMPILED", "always")  # asked for by name: a one-line error
+    with pytest.raises(MissingExtraError, match=r"pip install 'meshmark\[fast\]'"):
+        compiled.available.__wrapped__()
     monkeypatch.setattr(compiled, "available", lambda: False)
-    monkeypatch.setenv("MESHMARK_COMPILED", "always")
     assert not compiled.active(10**6) and not compiled.wanted(10**6)
     fallback, _ = get_scheme("spoa").embed(small_bunny, "no-numba-key-01")
     plain, _ = _embed(small_bunny, "no-numba-key-01", "never", monkeypatch)

@@ -38,7 +38,7 @@ from meshmark.mesh import Mesh
 
 REPO = Path(__file__).resolve().parents[1]
 # Keys chosen so that their text cannot occur by accident in numbers or names.
-KEYS = ["Hostile-Key-9f3c2a7e41", "ключ-секрет-Ω-2718281828", 918273645546372819]
+KEYS = ["Hostile-Key-9f3c2a7e41", "ключ-секрет-Ω-2718281828", 91827364554637281946]
 
 
 def needles(key) -> list[bytes]:

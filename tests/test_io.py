@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import gzip
 import os
 import re
@@ -17,19 +16,6 @@ from meshmark import data as shipped_data
 from meshmark.errors import ConfigError, InvalidMeshError, MeshFormatError, MeshmarkError
 from meshmark.io import SUPPORTED_READ, SUPPORTED_WRITE, load, save, stl, write
 from meshmark.mesh import Mesh
-
-SHARED_MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
-
-
-def _manifest_rows() -> list[dict[str, str]]:
-    manifest = SHARED_MESHES / "MANIFEST.tsv"
-    if not manifest.is_file():
-        return []
-    with manifest.open(newline="") as fh:
-        return list(csv.DictReader(fh, delimiter="\t"))
-
-
-MANIFEST = _manifest_rows()
 
 
 def _write(path: Path, content: bytes | str) -> Path:
@@ -68,62 +54,78 @@ def _bits(array: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------ real meshes
 
 
-@pytest.mark.parametrize("row", MANIFEST, ids=[r["filename"] for r in MANIFEST])
-def test_shared_meshes_load_with_manifest_counts(row):
-    path = SHARED_MESHES / row["filename"]
-    unreferenced = int(row["unref_verts"])
-    dropped = load(path)
-    assert dropped.n_vertices == int(row["vertices"]) - unreferenced
-    assert dropped.n_faces == int(row["faces"])
-    assert dropped.name == str(path)
+def _attribution_counts() -> dict[str, tuple[int, int]]:
+    """Vertex and face counts of every shipped mesh, as ``ATTRIBUTION.md`` states them."""
+    text = (Path(shipped_data.__file__).parent / "ATTRIBUTION.md").read_text()
+    counts = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) >= 3 and re.fullmatch(r"[\d,]+ / [\d,]+", cells[2]):
+            v, f = (int(x.replace(",", "")) for x in cells[2].split(" / "))
+            counts[cells[0]] = (v, f)
+    return counts
+
+
+def test_every_shipped_mesh_loads_with_its_attributed_counts():
+    counts = _attribution_counts()
+    assert set(counts) == set(shipped_data.names())
+    for name, (n_vertices, n_faces) in counts.items():
+        mesh = shipped_data.load(name)
+        assert (mesh.n_vertices, mesh.n_faces) == (n_vertices, n_faces), name
+        assert mesh.referenced().all()
+
+
+def test_unreferenced_vertices_and_extra_properties_as_in_the_original_bun_zipper(tmp_path):
+    """bun_zipper.ply: ascii, confidence and intensity per vertex, vertices that no face uses."""
+    header = ("ply\nformat ascii 1.0\ncomment zipper output\nelement vertex 6\nproperty float x\n"
+              "property float y\nproperty float z\nproperty float confidence\nproperty float intensity\n"
+              "element face 2\nproperty list uchar int vertex_indices\nend_header\n")
+    rows = ["-0.0378297 0.12794 0.00447467 0.850855 0.5", "9 9 9 1 1",
+            "-0.0447794 0.128887 0.00190497 0.900159 0.5", "-0.0680095 0.151244 0.0371953 0.398443 0.5",
+            "-0.00228741 0.13015 0.0232201 0.85268 0.5", "7 7 7 1 1"]
+    path = _write(tmp_path / "zipper.ply", header + "\n".join(rows) + "\n3 0 2 3\n3 0 3 4\n")
     kept = load(path, unreferenced="keep")
-    assert kept.n_vertices == int(row["vertices"])
-    assert np.array_equal(
-        kept.referenced(), np.bincount(kept.faces.ravel(), minlength=kept.n_vertices) > 0
-    )
-    if unreferenced:
-        assert f"dropped {unreferenced} unreferenced vertices" in " ".join(dropped.notes)
-        assert f"kept {unreferenced} unreferenced vertices" in " ".join(kept.notes)
-        # Dropping keeps the order of the others and renumbers faces consistently.
-        used = kept.referenced()
-        assert np.array_equal(dropped.vertices, kept.vertices[used])
-        assert np.array_equal(dropped.vertices[dropped.faces], kept.vertices[kept.faces])
+    assert kept.n_vertices == 6 and kept.vertices[0].tolist() == [-0.0378297, 0.12794, 0.00447467]
+    assert "kept 2 unreferenced vertices" in " ".join(kept.notes)
+    dropped = load(path)
+    assert dropped.n_vertices == 4 and "dropped 2 unreferenced vertices" in " ".join(dropped.notes)
+    # dropping keeps the order of the others and renumbers the faces consistently
+    assert np.array_equal(dropped.vertices, kept.vertices[kept.referenced()])
+    assert np.array_equal(dropped.vertices[dropped.faces], kept.vertices[kept.faces])
 
 
-def test_shared_mesh_folder_present_or_skip():
-    if not SHARED_MESHES.is_dir():
-        pytest.skip(f"{SHARED_MESHES} not present")
-    assert MANIFEST, "MANIFEST.tsv lists no meshes"
+def _grid_strips(n: int) -> tuple[np.ndarray, list[list[int]]]:
+    """An n×n vertex grid and one triangle strip per row of quads (as a scanner writes them)."""
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    vertices = np.c_[i.ravel(), j.ravel(), np.sin(i.ravel()) * 0.1].astype(np.float64)
+    strips = [[v for k in range(n) for v in ((row + 1) * n + k, row * n + k)] for row in range(n - 1)]
+    return vertices, strips
 
 
-def test_bun_zipper_values_and_counts():
-    path = SHARED_MESHES / "gpy_bun_zipper.ply"
-    if not path.is_file():
-        pytest.skip(f"{path} not present")
-    mesh = load(path, unreferenced="keep")
-    assert mesh.n_vertices == 35_947
-    # First vertex line: "-0.0378297 0.12794 0.00447467 0.850855 0.5" (confidence ignored).
-    assert mesh.vertices[0].tolist() == [-0.0378297, 0.12794, 0.00447467]
-    assert load(path).n_vertices == 34_834
-
-
-def test_igea_tristrips_decode_to_a_consistently_oriented_closed_surface():
-    path = SHARED_MESHES / "ajc_igea.ply"
-    if not path.is_file():
-        pytest.skip(f"{path} not present")
-    start = time.perf_counter()
-    mesh = load(path)
-    assert time.perf_counter() - start < 5.0
-    assert (mesh.n_vertices, mesh.n_faces) == (134_345, 268_686)
-    assert any("triangle strip" in note for note in mesh.notes)
-    faces = mesh.faces
-    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    # Closed and consistently wound: every directed edge once, its reverse present.
-    codes = np.sort(directed[:, 0] * mesh.n_vertices + directed[:, 1])
-    reverse = directed[:, 1] * mesh.n_vertices + directed[:, 0]
-    assert np.all(np.diff(codes) > 0)
-    found = np.minimum(np.searchsorted(codes, reverse), codes.size - 1)
-    assert np.array_equal(codes[found], reverse)
+def test_triangle_strips_decode_to_a_consistently_wound_surface(tmp_path):
+    """Like the Igea scan (one strip of 268,686 triangles): strips joined by restarts and by
+    repeated vertices decode to consistently wound triangles, degenerate ones skipped."""
+    n = 30
+    vertices, strips = _grid_strips(n)
+    joined = []
+    for strip in strips[:10]:
+        joined += [*strip, -1]  # restarts
+    for strip in strips[10:]:
+        # stitched by repeating the last vertex and the next first one: four degenerate triangles
+        joined += strip if joined[-1] == -1 else [joined[-1], strip[0], *strip]
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {n * n}\nproperty double x\n"
+              "property double y\nproperty double z\nelement tristrips 1\n"
+              "property list int int vertex_indices\nend_header\n").encode()
+    body = (vertices.astype("<f8").tobytes() + struct.pack("<i", len(joined))
+            + np.asarray(joined, "<i4").tobytes())
+    mesh = load(_write(tmp_path / "strips.ply", header + body))
+    assert mesh.n_faces == 2 * (n - 1) ** 2  # every quad, no degenerate triangle
+    assert any("triangle strip" in note and "skipped" in note for note in mesh.notes)
+    directed = np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]], mesh.faces[:, [2, 0]]])
+    codes = directed[:, 0] * mesh.n_vertices + directed[:, 1]
+    assert np.unique(codes).size == codes.size  # consistently wound: no directed edge twice
+    normals = np.cross(*(mesh.vertices[mesh.faces[:, k]] - mesh.vertices[mesh.faces[:, 0]] for k in (1, 2)))
+    assert np.all(np.sign(normals[:, 2]) == np.sign(normals[0, 2]))  # all face the same way
 
 
 def test_shipped_bunny_matches_stanford_original_positions():

@@ -237,3 +237,19 @@ def test_inputs_are_validated_with_precise_messages(function, h1, message):
 def test_wrong_key_sample_is_named_in_its_error():
     with pytest.raises(ValueError, match=r"H0 \(wrong-key\) scores contain 1 NaN"):
         empirical_eer([0.0, 1.0], [0.0, np.inf])
+
+
+def test_correct_keys_that_could_not_be_scored_count_as_misses():
+    """A missed correct key is rejected at every threshold: the EER is never below their share."""
+    from experiments.tables import _eer_columns
+
+    rng = np.random.default_rng(3)
+    h1, h0 = rng.normal(10, 1, 95), rng.normal(0, 1, 100)
+    clean = _eer_columns(h1, h0, "x")
+    assert clean["eer_emp_x"] == 0.0 and clean["eer_gauss_x"] < 1e-4
+    missed = _eer_columns(h1, h0, "x", missed=5)  # 5 of 100 correct keys not scored
+    assert missed["eer_emp_x"] == pytest.approx(0.05, abs=0.006)
+    assert missed["eer_gauss_x"] == pytest.approx(0.05, rel=1e-6)
+    assert missed["auc_x"] == pytest.approx(0.95)
+    # no misses: the closed form, bit for bit
+    assert gaussian_eer(h1, h0, missed=0) == gaussian_eer(h1, h0)

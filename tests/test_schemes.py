@@ -11,7 +11,7 @@ from meshmark.errors import ConfigError, DegenerateFrameError, InsufficientVerti
 from meshmark.keys import key_streams
 from meshmark.schemes import get_scheme, scheme_names
 
-SPOA_KEY = "alice-2026"
+SPOA_KEY = "alice-2026-Qx7-spoa"
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,7 @@ def spoa_marked(bunny):
 
 @pytest.fixture(scope="module")
 def poa_marked(small_bunny):
-    return meshmark.embed(small_bunny, key=11, scheme="poa", n_marks=150)
+    return meshmark.embed(small_bunny, key="poa-key-Qx7-0011", scheme="poa", n_marks=150)
 
 
 def test_registry_names_and_errors():
@@ -68,9 +68,9 @@ def test_poa_detects_and_rejects(small_bunny, poa_marked):
     assert np.array_equal(marked.faces, small_bunny.faces)
     assert report.details["marks"] == 150
     scheme = get_scheme("poa", n_marks=150)
-    res = scheme.detect(marked, 11, n_reference=64)
+    res = scheme.detect(marked, "poa-key-Qx7-0011", n_reference=64)
     assert res.detected and res.ratio > 0.9
-    assert not scheme.detect(small_bunny, 11, n_reference=64).detected
+    assert not scheme.detect(small_bunny, "poa-key-Qx7-0011", n_reference=64).detected
     ratios = scheme.ratios(scheme.prepare(marked), [f"w{i}" for i in range(40)])
     assert abs(ratios.mean() - 0.5) < 0.06 and ratios.max() < 0.75
 
@@ -170,7 +170,7 @@ def test_too_few_vertices_for_marks(small_bunny):
 def test_degenerate_frames_are_reported():
     sphere = meshmark.data.load("sphere")
     with pytest.raises(DegenerateFrameError, match="nearly equal"):
-        meshmark.embed(sphere, key=1, scheme="spoa")
+        meshmark.embed(sphere, key="sphere-key-Qx7-01", scheme="spoa")
     rng = np.random.default_rng(1)
     flat = np.c_[rng.normal(size=(100, 2)) * [1, 3], np.zeros(100)]
     with pytest.raises(DegenerateFrameError, match="coplanar"):

@@ -13,12 +13,12 @@ import meshmark.operators.bezier as bz
 import meshmark.operators.surface as so
 from meshmark import data
 from meshmark.errors import ConfigError
-from meshmark.mesh import Mesh
 from meshmark.geometry import vertex_adjacency
+from meshmark.mesh import Mesh
 from meshmark.operators import MeanOperator, build_operator, operator_names
-from meshmark.schemes import get_scheme
 from meshmark.operators.bezier import BezierOperator
 from meshmark.operators.surface import QuadricOperator
+from meshmark.schemes import get_scheme
 
 SURFACE = ("quadric", "bezier")
 

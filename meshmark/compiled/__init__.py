@@ -29,9 +29,8 @@ from __future__ import annotations
 import functools
 import os
 import sys
-import warnings
 
-from ..errors import ConfigError
+from ..errors import ConfigError, missing_extra
 
 MODES = ("auto", "always", "never")
 #: an embedding on a mesh this large loads numba (``auto``)
@@ -88,11 +87,12 @@ def active(n_vertices: int, min_vertices: int = LOADED_MIN_VERTICES) -> bool:
 
 @functools.cache
 def available() -> bool:
-    """Whether numba can be imported (imports it); False with one warning where it cannot."""
+    """Whether numba can be imported (imports it).  Without it (the ``fast`` extra not installed)
+    the numpy code runs, with the same results; ``MESHMARK_COMPILED=always`` is then an error."""
     try:
         import numba  # noqa: F401
-    except ImportError as exc:  # no wheel for this platform, or a broken install
-        warnings.warn(f"meshmark's compiled kernels are unavailable ({exc}); running numpy "
-                      "(the same results, slower)", RuntimeWarning, stacklevel=3)
+    except ImportError:
+        if mode() == "always":
+            raise missing_extra("numba", "MESHMARK_COMPILED=always") from None
         return False
     return True
