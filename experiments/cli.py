@@ -287,7 +287,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     run(
         args.config, keys=args.keys, workers=args.workers, executor=args.executor,
-        address=args.address, out_dir=args.out,
+        address=args.address, out_dir=args.out, figures=not args.no_figures,
     )
     return 0
 
@@ -392,6 +392,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--executor", choices=["serial", "local", "dask"], help="override the executor")
     p.add_argument("--address", help="dask scheduler address (with --executor dask)")
     p.add_argument("--out", help="results directory (default results/<name>/)")
+    p.add_argument("--no-figures", action="store_true", help="write the tables but draw no figures "
+                   "(meshmark plot draws them later)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("plot", help="redraw the figures of a finished run")

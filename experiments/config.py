@@ -144,8 +144,8 @@ class ExperimentConfig(_Strict):
     paper: Literal["table1", "table2"] | None = None
     plugins: list[StrictStr] = Field(
         default_factory=list,
-        description="modules imported (driver and workers) before the run, e.g. to register "
-        "extra schemes or attacks",
+        description="modules (names, or .py files relative to the config) imported by the driver "
+        "and every worker before the run, to register extra schemes or attacks",
     )
 
     @field_validator("name")
@@ -252,12 +252,41 @@ def load_config(path: str | Path) -> ExperimentConfig:
         raise _fail(path, _pydantic_message(exc)) from None
 
 
+def resolve_plugin(spec: str, config_dir: Path) -> str:
+    """A plugin entry as imported: a module name as given, a ``.py`` file as an absolute path
+    (found relative to the current directory, else to the config's)."""
+    if not spec.endswith(".py"):
+        return spec
+    for candidate in (Path(spec), config_dir / spec):
+        if candidate.is_file():
+            return str(candidate.resolve())
+    raise ConfigError(f"plugins: no such file {spec!r} (relative to the current directory or the config)")
+
+
 def import_plugins(modules: list[str], path: Path | str = "<config>") -> None:
-    """Import the plugin modules (which register schemes or attacks)."""
+    """Import the plugins (which register schemes or attacks): module names, or ``.py`` files."""
+    import sys
+    from importlib.util import module_from_spec, spec_from_file_location
+
     for module in modules:
         try:
-            importlib.import_module(module)
-        except ImportError as exc:
+            if not module.endswith(".py"):
+                importlib.import_module(module)
+                continue
+            name = "meshmark_plugin_" + re.sub(r"\W", "_", str(Path(module).resolve()))
+            if name in sys.modules:
+                continue
+            spec = spec_from_file_location(name, module)
+            if spec is None or spec.loader is None:
+                raise ImportError(f"not a Python file: {module}")
+            loaded = module_from_spec(spec)
+            sys.modules[name] = loaded
+            try:
+                spec.loader.exec_module(loaded)
+            except BaseException:
+                del sys.modules[name]
+                raise
+        except (ImportError, OSError) as exc:
             raise ConfigError(f"{path}: plugins: cannot import {module!r} ({exc})") from None
 
 
@@ -350,6 +379,8 @@ def resolve_config(
             update={"keys": config.keys.model_copy(update={"correct": keys, "wrong": keys})}
         )
     try:
+        plugins = [resolve_plugin(spec, path.parent) for spec in config.plugins]
+        config = config.model_copy(update={"plugins": plugins})
         import_plugins(config.plugins, path)
         from meshmark import data
 
