@@ -1,4 +1,4 @@
-"""How far each canonical frame moves under an attack (issue 5: the frame's part in decimation).
+"""How far each canonical frame moves under an attack (the frame's part in decimation).
 
 SPOA reads θ from the principal axis, so an attack that turns the axis by more than a
 fraction of the interval length ``t`` moves vertices into other intervals.  This measures,

@@ -83,7 +83,7 @@ def ring_adjacency(adjacency: sp.csr_matrix, depth: int) -> sp.csr_matrix:
     """Vertices within ``depth`` edges of each vertex (itself excluded), as a 0/1 int8 CSR matrix
     with ascending rows: the pattern of ``(A + I)^depth`` without its diagonal.
 
-    Stays in CSR throughout (a 556k-vertex mesh at depth 3: about 1 s and 40 MB).
+    Stays in CSR throughout, so that large meshes need little memory.
 
     Examples
     --------

@@ -1,9 +1,9 @@
 """Distortion metrics (Sec. 4).
 
 ``snr_db`` is eq 30 exactly as printed (raw coordinates, so it depends on where the
-model sits in space); ``centred_snr_db`` uses coordinates about the vertex mean.  See
-the README's note on the paper's SNR scale: its figures look like 20·log10 of the
-energy ratio, twice eq 30; ``snr_db(..., scale=20)`` gives that reading.
+model sits in space); ``centred_snr_db`` uses coordinates about the vertex mean.  The
+paper's figures look like 20·log10 of the energy ratio, twice eq 30 (``docs/method.md``);
+``snr_db(..., scale=20)`` gives that reading.
 """
 
 from __future__ import annotations

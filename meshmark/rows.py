@@ -2,8 +2,7 @@
 
 Broadcasting a 3-vector over the rows of an ``(n, 3)`` array, or ``np.einsum("ij,ij->i")``,
 runs numpy's inner loop three elements at a time; the column-wise forms below give the same
-bits about three times faster (0.15 against 0.43 ms on the Bunny's 34,834 vertices), and
-SPOA's embedding takes several of them per round.
+bits faster, and SPOA's embedding takes several of them per round.
 """
 
 from __future__ import annotations

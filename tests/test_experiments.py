@@ -442,7 +442,7 @@ def test_same_rows_for_serial_local_processes_and_dask(tmp_path):
     assert compare_trials(reference, read_trials(tmp_path / "local"))
     assert compare_trials(reference, read_trials(tmp_path / "dask"))
     # and the real scheme finds its watermark under mild noise (decimation defeats the
-    # ring-1 mean operator on this small mesh: z ~ 1-2 at 20 %, see METHOD.md)
+    # ring-1 mean operator on this small mesh: z ~ 1-2 at 20 %)
     noisy = reference[(reference.key_kind == "correct") & (reference.attack == "noise")]
     assert (noisy["zscore"] > 3).all()
 

@@ -41,7 +41,7 @@ def test_spoa_embed_keeps_faces_order_and_moves_radially(bunny, spoa_marked):
     assert marked.vertices.dtype == np.float64
     moved_along_rays(bunny.vertices, marked.vertices, report.centre)
     assert report.converged and report.ratio < 0.01
-    assert report.iterations >= 2  # one pass is not enough (METHOD.md)
+    assert report.iterations >= 2  # one pass is not enough
     assert 45 < report.snr_db < 80
 
 
@@ -59,7 +59,7 @@ def test_spoa_detects_correct_key_and_rejects_wrong_keys(bunny, spoa_marked):
     original = scheme.detect(bunny, SPOA_KEY)
     assert not original.detected
     assert abs(original.score) < 3.5
-    # the unwatermarked ratio is the mesh's own level (METHOD.md: 0.187 on the Bunny), not G(-b) = 0.274
+    # the unwatermarked ratio is the mesh's own level (0.187 on the Bunny), not G(-b) = 0.274
     assert 0.17 < original.ratio < 0.21
 
 

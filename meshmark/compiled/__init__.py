@@ -1,9 +1,12 @@
 """When meshmark runs its compiled (numba) kernels instead of numpy.
 
 Every kernel repeats its numpy twin's arithmetic in the same order, so the results are the
-same bit for bit; only the time differs.  Loading numba and a cached kernel costs ~1 s per
-process (0.43 + 0.32 + 0.28 s measured), which one SPOA embedding repays from ~500k
-vertices, and which, once paid, makes the kernels faster from ~20k vertices.
+same bit for bit; only the time differs (the exception, the Bezier fit's search order, is
+documented in :mod:`meshmark.compiled.bezier`).  Loading numba and a cached kernel costs about
+:data:`LOAD_SECONDS` per process, which one SPOA embedding repays only on large meshes, and
+which, once paid, makes the kernels faster from :data:`LOADED_MIN_VERTICES` vertices.  The
+kernels are in :mod:`.ring` (eq 11), :mod:`.bezier` (eq 12–14) and :mod:`.cut` (SPOA's cut
+passes); numba comes with the ``fast`` extra.
 
 The environment variable ``MESHMARK_COMPILED`` chooses:
 
@@ -37,7 +40,7 @@ MODES = ("auto", "always", "never")
 MIN_VERTICES = 500_000
 #: with numba loaded, kernels run on meshes this large (``auto``)
 LOADED_MIN_VERTICES = 20_000
-#: about what loading numba and the cached kernels costs a process (measured 0.4 + 0.3 + 0.3 s)
+#: about what loading numba and the cached kernels costs a process, in seconds
 LOAD_SECONDS = 1.0
 #: seconds this process has spent in numpy embeddings that the kernels would have run
 _numpy_seconds = 0.0

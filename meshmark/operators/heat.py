@@ -2,9 +2,7 @@
 
 The paper's operators average a vertex's ring-1 neighbours, whose distance is the mesh's
 edge length: after decimation a survivor's ``d_r`` is measured against farther neighbours
-and changes (on the Dino at 70 % decimation it correlates 0.30 with its value on the
-original, and its spread grows 6×).  Here ``H`` solves one implicit step of the heat
-equation on the surface,
+and changes.  Here ``H`` solves one implicit step of the heat equation on the surface,
 
     (M + τ L) H = M r,        τ = (scale · √A)²,
 
@@ -12,13 +10,10 @@ with the cotangent Laplacian ``L``, the lumped (one-third ring) vertex areas ``M
 the total surface area ``A``.  Both are consistent discretisations of the surface's
 Laplace–Beltrami operator and area, so ``H`` estimates the same smooth function of the
 surface at any resolution, and ``d_r = r − H`` is the detail of ``r`` below the length
-``scale·√A``: on the Dino at 70 % decimation a survivor's ``d_r`` correlates 0.98 with its
-value on the original (spread ×0.92) for a smoothing length of one edge, 0.995 for two edges
-(``scale`` 0.007 and 0.014 there; the Bunny's edges are 0.0056·√A, the Foot's 0.011·√A).
+``scale·√A`` (how it holds under decimation: ``docs/robust.md``).
 
-The price (README, "Beyond the paper"): the cotangent weights and areas move with the
-vertices that embedding moves, so a marked mesh read with its own operator is not quite the
-mesh that was embedded (on the Dino at ``scale`` 0.004, ``D_w`` 0.23 against 0.03–0.15);
+The price: the cotangent weights and areas move with the vertices that embedding moves, so a
+marked mesh read with its own operator is not quite the mesh that was embedded;
 ``spoa-robust``'s ``refresh`` corrects for it where the SNR target leaves room.
 
 ``H`` is linear in ``r`` (the factorised ``M + τL`` is built once per mesh), satisfies
@@ -46,9 +41,7 @@ class HeatOperator(NeighbourhoodOperator):
     ----------
     vertices, faces : the mesh (a triangle mesh: the operator needs faces)
     scale : float
-        Smoothing length as a share of √(surface area); default 0.015 (about two edges on
-        the shipped Bunny, Dino and Horse, 1.4 on the Foot); ``spoa-robust``'s ablations
-        (``configs/ablation-heat*.yaml``) measured 0.001–0.007.
+        Smoothing length as a share of √(surface area), in (0, 1]; default 0.015.
 
     Examples
     --------

@@ -35,8 +35,7 @@ class MeanOperator(NeighbourhoodOperator):
     """
 
     uses_points = False
-    #: below this the kernel's buckets lose to numpy's sort of the edge keys, which then fits
-    #: in cache (measured: 4.8 against 3.4 ms on the Bunny, 18 against 31 ms at 139k vertices)
+    #: below this the kernel's buckets lose to numpy's sort of the edge keys, which then fits in cache
     compiled_min_vertices = 100_000
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:

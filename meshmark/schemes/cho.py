@@ -27,8 +27,7 @@ with too few vertices abstains with 0), so the calibrated z-score of
 :meth:`~meshmark.schemes.base.Scheme.detect` applies.  :meth:`ChoScheme.bit_error_rate`
 gives the paper's figure of merit.
 
-Readings of the paper (its text was not at hand when this was written; the method as
-summarised in METHOD.md):
+Readings of the paper (its text was not at hand; the method as the field summarises it):
 
 * ``ρ_min,n`` and ``ρ_max,n`` are the bin's bounds, so ``ρ̃ ∈ [0, 1]``; the mappings
   fix 0 and 1 (method I) and −1, 0, 1 (method II), so no vertex leaves its bin and
@@ -40,13 +39,13 @@ summarised in METHOD.md):
   bins are re-checked on the marked mesh's own centre and the bins that fell short
   of their target are mapped again (moving along rays from the original centre),
   up to ``max_passes`` passes; ``k`` is solved for the targets of ``α·(1 + 0.02)``
-  so that this shift rarely undoes a bin (2–3 passes on the shipped meshes).
+  so that this shift rarely undoes a bin.
 * A bin with fewer than ``min_bin_vertices`` vertices makes embedding fail with
   :class:`~meshmark.errors.InsufficientVerticesError`; at detection it abstains.
 * ``frame="vertex"`` (the vertex mean) is the paper's centre.  It is what breaks
   first under decimation: removing vertices unevenly moves the vertex mean by one to
-  several bin widths (30% on the Bunny: BER 0.38), while the area-weighted centroid
-  (``frame="area"``) stays within 1% of a bin width (BER 0.05).
+  several bin widths, while the area-weighted centroid (``frame="area"``) hardly moves
+  (``docs/comparison.md``).
 * Defaults ``n_bins = 64`` (the 64-bit capacity used for this method on the
   meshben benchmark) and ``α = 0.05`` for both methods; they are parameters.
 """

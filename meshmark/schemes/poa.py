@@ -8,7 +8,7 @@ taken (App. A).  A marked vertex gets ``r' = f(a)·H(u)`` with ``f(a) = 1 + a·w
 labelled 2 and left unchanged.  Detection rebuilds the labels with the key on the
 suspect mesh and counts matching signs (eq 9–10): about 0.5 unmarked, near 1 marked.
 
-Readings of the paper (README, "How meshmark reads the paper"):
+Readings of the paper (``docs/method.md``):
 
 * Label 2 is given to the operator's whole support (the ring-1 neighbours for the
   paper's eq-11 operator), so a marked vertex's ``H`` stays exactly as embedded.
