@@ -273,6 +273,10 @@ def cmd_operators(args: argparse.Namespace) -> int:
 
     table = operator_table(args.meshes, args.operators.split(","), keys=args.keys)
     markdown = to_markdown(table)
+    if args.linearisation:
+        from experiments.operators import linearisation_markdown, linearisation_table
+
+        markdown += "\n" + linearisation_markdown(linearisation_table(args.meshes, keys=args.keys))
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -381,6 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--operators", default="mean,bezier,bezier:control-points,quadric",
                    help="operators, comma-separated; NAME:FIT picks bezier's fit (default: eq 11, 14, 15)")
     p.add_argument("--keys", type=int, default=4, help="keys embedded per mesh and operator for the SNR")
+    p.add_argument("--linearisation", action="store_true",
+                   help="also measure how the embedding's fixed eq 14 weights stand for the exact patch")
     p.add_argument("--out", help="also write table.md and table.csv to this directory")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_operators)

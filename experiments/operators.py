@@ -88,3 +88,67 @@ def to_markdown(table: pd.DataFrame) -> str:
                      f"{row.mean_over_rms:+.3f} | {row.rms_vs_eq11:.2f} | {row.excess_kurtosis:.1f} | "
                      f"{row.fallback_share:.3f} | {row.snr_db:.2f} | {row.embed_s:.2f} |")
     return head + "\n".join(lines) + "\n"
+
+
+def linearisation_table(meshes: Sequence[str], *, keys: int = 4, operator: str = "bezier") -> pd.DataFrame:
+    """How well the fixed patch weights of an embedding stand for the exact operator, per mesh.
+
+    ``error_small`` / ``error_large``: for moves of a relative 1e-6 / 1e-4, the 99th percentile of ``|W r − H(r)|`` for random radial moves
+    as a share of the 99th percentile of what the moves do to ``H``.
+    ``detected_minus_reported`` (mean over ``keys`` keys): the ``D_w`` that detection reads on the
+    marked mesh less the one the embedding reported, with the weights found again every round (the
+    default) and with the weights of the original kept throughout (``frozen``), with the SNR and the
+    embedding time of each.
+    """
+    from meshmark import load
+    from meshmark.data import SHIPPED
+    from meshmark.data import load as load_shipped
+    from meshmark.frame import canonical_frame
+    from meshmark.operators import build_operator
+    from meshmark.schemes import get_scheme
+
+    rows = []
+    for name in meshes:
+        mesh = load_shipped(name) if name in SHIPPED else load(name)
+        frame = canonical_frame(mesh.vertices, mesh.faces)
+        points = mesh.vertices - frame.centre
+        r = np.linalg.norm(points, axis=1)
+        op = build_operator(operator, mesh.vertices, mesh.faces)
+        h = op(points)
+        fixed = op.linearised(points)
+        row = {"mesh": name, "vertices": mesh.n_vertices, "operator": operator}
+        rng = np.random.default_rng(0)
+        for label, size in (("small", 1e-6), ("large", 1e-4)):
+            moved = r * (1 + size * rng.normal(size=r.size))
+            exact = op(points * (moved / r)[:, None])
+            error = np.abs(fixed.with_radii(None, moved) - exact)
+            row[f"error_{label}"] = float(np.nanpercentile(error, 99) / np.nanpercentile(np.abs(exact - h), 99))
+        for mode in ("relinearised", "frozen"):
+            gaps, snrs, seconds = [], [], []
+            for i in range(keys):
+                key = f"linearisation-key-{i:02d}"
+                scheme = get_scheme("spoa", operator=operator)
+                scheme.relinearise = mode == "relinearised"
+                started = time.perf_counter()
+                marked, report = scheme.embed(mesh, key)
+                seconds.append(time.perf_counter() - started)
+                reader = get_scheme("spoa", operator=operator)
+                gaps.append(float(reader.ratios(reader.prepare(marked), [key])[0]) - report.ratio)
+                snrs.append(report.snr_db)
+            row[f"{mode}_detected_minus_reported"] = float(np.mean(gaps))
+            row[f"{mode}_snr_db"] = float(np.mean(snrs))
+            row[f"{mode}_embed_s"] = float(np.median(seconds))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def linearisation_markdown(table: pd.DataFrame) -> str:
+    """:func:`linearisation_table` as markdown."""
+    head = ("| mesh | error, moves of 1e-6 | error, moves of 1e-4 | D_w detected − reported, relinearised | "
+            "SNR dB | embed s | D_w detected − reported, frozen | SNR dB | embed s |\n"
+            "|---|---|---|---|---|---|---|---|---|\n")
+    lines = [f"| {row.mesh} | {row.error_small:.3f} | {row.error_large:.3f} | "
+             f"{row.relinearised_detected_minus_reported:+.4f} | {row.relinearised_snr_db:.2f} | "
+             f"{row.relinearised_embed_s:.2f} | {row.frozen_detected_minus_reported:+.4f} | "
+             f"{row.frozen_snr_db:.2f} | {row.frozen_embed_s:.2f} |" for row in table.itertuples()]
+    return head + "\n".join(lines) + "\n"

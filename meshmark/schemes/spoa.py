@@ -170,11 +170,16 @@ class SPOA(Scheme):
     def _operator(self, mesh: Mesh):
         return cached_operator(self, mesh)
 
+    #: whether an operator that is not linear in ``r`` is linearised again every round (False keeps
+    #: the weights found on the original for the whole embedding: only for measuring what the
+    #: relinearisation does, ``meshmark operators --linearisation``)
+    relinearise = True
+
     def _relinearised(self, mesh: Mesh, V: np.ndarray, frame, op):
         """``op`` for the next embedding round: the same object for an operator linear in ``r``,
         else the operator's weights found anew at the vertices ``V`` (relative to ``frame``)."""
         base = self._operator(mesh)
-        return base.linearised(V - frame.centre) if base.linearises else op
+        return base.linearised(V - frame.centre) if base.linearises and self.relinearise else op
 
     def _embedding_operator(self, mesh: Mesh, frame):
         """The operator embedding uses: linear in ``r``, its weights found on ``mesh`` (eq 14's
