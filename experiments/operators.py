@@ -93,8 +93,8 @@ def to_markdown(table: pd.DataFrame) -> str:
 def linearisation_table(meshes: Sequence[str], *, keys: int = 4, operator: str = "bezier") -> pd.DataFrame:
     """How well the fixed patch weights of an embedding stand for the exact operator, per mesh.
 
-    ``error_small`` / ``error_large``: for moves of a relative 1e-6 / 1e-4, the 99th percentile of ``|W r − H(r)|`` for random radial moves
-    as a share of the 99th percentile of what the moves do to ``H``.
+    ``error_small`` / ``error_large``: for random radial moves of a relative 1e-6 / 1e-4, the 99th
+    percentile of ``|W r − H(r)|`` as a share of the 99th percentile of what the moves do to ``H``.
     ``detected_minus_reported`` (mean over ``keys`` keys): the ``D_w`` that detection reads on the
     marked mesh less the one the embedding reported, with the weights found again every round (the
     default) and with the weights of the original kept throughout (``frozen``), with the SNR and the
@@ -122,7 +122,8 @@ def linearisation_table(meshes: Sequence[str], *, keys: int = 4, operator: str =
             moved = r * (1 + size * rng.normal(size=r.size))
             exact = op(points * (moved / r)[:, None])
             error = np.abs(fixed.with_radii(None, moved) - exact)
-            row[f"error_{label}"] = float(np.nanpercentile(error, 99) / np.nanpercentile(np.abs(exact - h), 99))
+            response = np.nanpercentile(np.abs(exact - h), 99)
+            row[f"error_{label}"] = float(np.nanpercentile(error, 99) / response)
         for mode in ("relinearised", "frozen"):
             gaps, snrs, seconds = [], [], []
             for i in range(keys):

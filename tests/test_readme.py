@@ -56,7 +56,7 @@ def test_readme_shell_block_runs_verbatim(index, tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("MESHMARK_")}
     out = subprocess.run(["bash", "-euo", "pipefail", "-c", code], cwd=_scratch(tmp_path), env=env,
                          capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, f"README block {index} failed:\n{code}\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}"
+    assert out.returncode == 0, f"README block {index}:\n{code}\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}"
 
 
 def test_readme_python_block_runs_verbatim(tmp_path):
