@@ -38,7 +38,7 @@ bench-sweep: $(STAMP)
 	$(PY) benchmarks/bench_sweep.py --config $(CONFIG) --workers $(WORKERS) $(KEYS_ARG)
 
 operators: $(STAMP)
-	$(VENV)/bin/meshmark operators --linearisation --out results/operators
+	$(VENV)/bin/meshmark operators --linearisation --survivors --out results/operators
 
 drift: $(STAMP)
 	@mkdir -p results/drift

@@ -277,6 +277,10 @@ def cmd_operators(args: argparse.Namespace) -> int:
         from experiments.operators import linearisation_markdown, linearisation_table
 
         markdown += "\n" + linearisation_markdown(linearisation_table(args.meshes, keys=args.keys))
+    if args.survivors:
+        from experiments.operators import survivor_markdown, survivor_table
+
+        markdown += "\n" + survivor_markdown(survivor_table(args.meshes))
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -387,6 +391,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keys", type=int, default=4, help="keys embedded per mesh and operator for the SNR")
     p.add_argument("--linearisation", action="store_true",
                    help="also measure how the embedding's fixed eq 14 weights stand for the exact patch")
+    p.add_argument("--survivors", action="store_true",
+                   help="also measure how the d_r of surviving vertices changes under decimation")
     p.add_argument("--out", help="also write table.md and table.csv to this directory")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_operators)

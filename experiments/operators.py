@@ -153,3 +153,64 @@ def linearisation_markdown(table: pd.DataFrame) -> str:
              f"{row.relinearised_embed_s:.2f} | {row.frozen_detected_minus_reported:+.4f} | "
              f"{row.frozen_snr_db:.2f} | {row.frozen_embed_s:.2f} |" for row in table.itertuples()]
     return head + "\n".join(lines) + "\n"
+
+
+def survivor_table(meshes: Sequence[str], operators: Sequence[str] = ("mean", "bezier"), *,
+                   levels: Sequence[float] = (0.1, 0.3, 0.5),
+                   key: str = "survivor-report-key") -> pd.DataFrame:
+    """How each operator's ``d_r`` of the vertices that survive a decimation changes with it.
+
+    Per mesh, operator and level: ``correlation``, the correlation of a surviving vertex's ``d_r``
+    (eq 16) before and after, on the unmarked mesh (survivors: vertices the decimation left in
+    place); ``moved_p90``, on the mesh marked with ``spoa`` and ``key``, the 90th percentile of
+    ``|Δd_r| / σ`` over the surviving vertices that the embedding moved (``σ``: the RMS ``d_r``).
+    """
+    from scipy.spatial import cKDTree
+
+    import attacks
+    from meshmark import load
+    from meshmark.data import SHIPPED
+    from meshmark.data import load as load_shipped
+    from meshmark.frame import canonical_frame
+    from meshmark.operators import build_operator
+    from meshmark.schemes import get_scheme
+
+    def reading(mesh, spec):
+        name, params = _operator(spec)
+        frame = canonical_frame(mesh.vertices, mesh.faces)
+        points = mesh.vertices - frame.centre
+        op = build_operator(name, mesh.vertices, mesh.faces, **params)
+        return np.linalg.norm(points, axis=1) - op(points)
+
+    rows = []
+    for mesh_name in meshes:
+        mesh = load_shipped(mesh_name) if mesh_name in SHIPPED else load(mesh_name)
+        for spec in operators:
+            name, params = _operator(spec)
+            marked, _ = get_scheme("spoa", operator=name, operator_params=params).embed(mesh, key)
+            moved = np.linalg.norm(marked.vertices - mesh.vertices, axis=1) > 0
+            before, before_marked = reading(mesh, spec), reading(marked, spec)
+            sigma = float(np.sqrt(np.nanmean(before_marked**2)))
+            for level in levels:
+                row = {"mesh": mesh_name, "operator": LABELS.get(spec, spec), "level": float(level)}
+                for source, d0, what in ((mesh, before, "correlation"), (marked, before_marked, "moved_p90")):
+                    decimated, _ = attacks.apply_attack(source, "simplify", level, seed=0)
+                    distance, match = cKDTree(source.vertices).query(decimated.vertices)
+                    same = distance < 1e-12  # a survivor the decimation left where it was
+                    after = reading(decimated, spec)[same]
+                    if what == "correlation":
+                        row[what] = float(np.corrcoef(d0[match[same]], after)[0, 1])
+                    else:
+                        change = np.abs(after - d0[match[same]])[moved[match[same]]] / sigma
+                        row[what] = float(np.nanpercentile(change, 90))
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def survivor_markdown(table: pd.DataFrame) -> str:
+    """:func:`survivor_table` as markdown."""
+    head = ("| mesh | operator | vertices removed | correlation of survivors' d_r, unmarked | "
+            "90th percentile of a moved survivor's |Δd_r| / σ, marked |\n|---|---|---|---|---|\n")
+    lines = [f"| {row.mesh} | {row.operator} | {row.level:.0%} | {row.correlation:.3f} | "
+             f"{row.moved_p90:.2f} |" for row in table.itertuples()]
+    return head + "\n".join(lines) + "\n"
