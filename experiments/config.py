@@ -100,7 +100,8 @@ class KeysSpec(_Strict):
         None,
         ge=1,
         description="keys per task (the unit of resumption and load balancing); by default "
-        "about 120 attacked meshes per task",
+        "sized to the run and the workers: about 24 tasks per worker, at most 120 attacked "
+        "meshes per task",
     )
 
 

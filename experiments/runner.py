@@ -62,8 +62,13 @@ from .trials import KINDS, TIME_COLUMNS, run_task
 
 #: bump when a change in this harness changes the rows of a task (invalidates old shards)
 HARNESS_VERSION = 2  # 2: rows carry ``bit_error_rate``
-#: attacked meshes per task when ``keys.per_task`` is not given
+#: correct-key tasks per worker when ``keys.per_task`` is not given: a SIGKILL loses the tasks in
+#: flight, about one per worker, so the loss stays near 1/TASKS_PER_WORKER of the run, and the
+#: first shard lands about as early
+TASKS_PER_WORKER = 24
+#: at most this many attacked meshes per task: a large run gets more tasks, not longer ones
 WORK_PER_TASK = 120
+PLAN_NAME = "plan.json"
 LOCK_NAME = ".lock"
 
 
@@ -156,12 +161,45 @@ def _file_digest(path: str) -> str:
     return digest.hexdigest()[:16]
 
 
-def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
-    """All tasks of a run, heavy (correct-key) tasks first.  Each has a unique ``id``."""
+def granularity(resolved: ResolvedConfig, workers: int = 1) -> dict[str, int]:
+    """Keys per task: ``correct`` for the correct-key tasks, ``stochastic`` for the tasks of wrong
+    keys under a randomised attack (each key attacks its own copy of the original).
+
+    ``keys.per_task`` fixes both.  Otherwise the run is cut into about ``TASKS_PER_WORKER`` correct
+    tasks per worker (and as many per randomised attack level), with at most ``WORK_PER_TASK``
+    attacked meshes per task: results land early and progressively, and a SIGKILL loses little.
+
+    Examples
+    --------
+    >>> from experiments.config import resolve_config
+    >>> granularity(resolve_config("configs/table2.yaml"), workers=2)
+    {'correct': 20, 'stochastic': 41}
+    """
+    config = resolved.config
+    keys = config.keys
+    if keys.per_task:
+        return {"correct": keys.per_task, "stochastic": keys.per_task}
+    n_levels = sum(len(a.levels) for a in resolved.attacks)
+    n_random_levels = sum(len(a.levels) for a in resolved.attacks if not a.deterministic)
+    groups = len(resolved.mesh_labels) * len(set(resolved.embedded_by))
+    target = TASKS_PER_WORKER * max(1, int(workers))
+    per_group = max(1, math.ceil(target / groups))
+    correct = min(keys.correct // per_group, WORK_PER_TASK // max(1, n_levels))  # at least per_group tasks
+    per_level = max(1, math.ceil(target / (groups * max(1, n_random_levels))))
+    stochastic = min(keys.wrong // per_level, WORK_PER_TASK)
+    return {"correct": max(1, correct), "stochastic": max(1, stochastic)}
+
+
+def plan_tasks(resolved: ResolvedConfig, sizes: dict[str, int] | None = None) -> list[dict]:
+    """All tasks of a run, heavy (correct-key) tasks first.  Each has a unique ``id``.
+
+    ``sizes``: keys per task, as :func:`granularity` gives them (default: for one worker).
+    """
     import meshmark
 
     config = resolved.config
     keys = config.keys
+    sizes = sizes or granularity(resolved)
     attacks = [
         {
             "name": a.name,
@@ -180,10 +218,7 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
         "n_reference": config.detector.n_reference,
         "plugins": list(config.plugins),
     }
-    n_levels = sum(len(a["levels"]) for a in attacks)
-    # keys per task: about WORK_PER_TASK attacked meshes per task unless the config says
-    correct_block = keys.per_task or max(1, min(50, math.ceil(WORK_PER_TASK / n_levels)))
-    stochastic_block = keys.per_task or WORK_PER_TASK
+    correct_block, stochastic_block = sizes["correct"], sizes["stochastic"]
     correct_tasks, original_tasks = [], []
     meshes = zip(resolved.mesh_labels, resolved.mesh_paths, resolved.mesh_shipped, strict=True)
     for m, (label, path, shipped) in enumerate(meshes):
@@ -228,6 +263,27 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
             where = (f"original-m{task['mesh_index']}-s{task['setting_index']}"
                      f"-a{task['attack']['index']}-l{task['level_index']}-{keys_text}")
         task["id"] = f"{where}-{digest[:12]}"
+    return tasks
+
+
+def _resumable_plan(resolved: ResolvedConfig, shards_dir: Path, workers: int) -> list[dict]:
+    """The run's tasks, cut for ``workers``, unless the shards already there were cut otherwise
+    (a resumed run with another worker count): then as they were, so that no finished task is
+    run again.  The sizes are kept in ``shards/plan.json``."""
+    sizes = granularity(resolved, workers)
+    tasks = plan_tasks(resolved, sizes)
+    plan_file = shards_dir / PLAN_NAME
+    try:
+        saved = json.loads(plan_file.read_text())["sizes"]
+        saved = {"correct": int(saved["correct"]), "stochastic": int(saved["stochastic"])}
+    except (OSError, ValueError, KeyError, TypeError):
+        saved = None
+    if saved and saved != sizes and not resolved.config.keys.per_task:
+        before = plan_tasks(resolved, saved)
+        done = sum(shard_path(shards_dir, t["id"]).is_file() for t in before)
+        if done > sum(shard_path(shards_dir, t["id"]).is_file() for t in tasks):
+            sizes, tasks = saved, before
+    _write_text_atomic(json.dumps({"sizes": sizes}), plan_file)
     return tasks
 
 
@@ -381,7 +437,7 @@ def run(
         shards_dir.mkdir(parents=True, exist_ok=True)
         for stale in shards_dir.glob(".*.tmp"):  # half-written shards of a killed run
             stale.unlink(missing_ok=True)
-        tasks = plan_tasks(resolved)
+        tasks = _resumable_plan(resolved, shards_dir, n_workers if kind != "serial" else 1)
         planned = {task["id"] for task in tasks}
         pending = [task for task in tasks if not shard_path(shards_dir, task["id"]).is_file()]
         ignored = [p for p in shards_dir.glob("*.parquet") if p.stem not in planned]
@@ -501,4 +557,4 @@ def compare_trials(a: pd.DataFrame, b: pd.DataFrame) -> bool:
     return bool(left.equals(right))
 
 
-__all__ = ["RunLock", "compare_trials", "plan_tasks", "run", "setting_label"]
+__all__ = ["RunLock", "compare_trials", "granularity", "plan_tasks", "run", "setting_label"]

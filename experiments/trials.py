@@ -45,6 +45,7 @@ KINDS = ("correct", "wrong-marked", "wrong-original")
 TIME_COLUMNS = ("t_embed", "t_attack", "t_detect", "attack_seconds")
 
 _MESH_CACHE: dict[str, Mesh] = {}
+_SCHEME_CACHE: dict[tuple[int, str], Any] = {}
 
 
 # ---- keys and seeds --------------------------------------------------------------------------
@@ -192,10 +193,19 @@ def _base_row(task: dict) -> dict[str, Any]:
 
 
 def _scheme(task: dict):
-    from meshmark.schemes.base import get_scheme
+    """The task's scheme object, one per setting and process: its caches (the operator and
+    embedding weights of the original mesh, the keys' intervals) serve every task of the
+    setting that this worker runs."""
+    from meshmark.schemes.base import _SCHEMES, get_scheme
 
     spec = dict(task["scheme"])
-    return get_scheme(spec.pop("name"), **spec)
+    name = spec.pop("name")
+    # the registered class is part of the entry: a plugin registered again is a new scheme
+    entry = (id(_SCHEMES.get(name)), json.dumps(task["scheme"], sort_keys=True, default=str))
+    scheme = _SCHEME_CACHE.get(entry)
+    if scheme is None:
+        scheme = _SCHEME_CACHE[entry] = get_scheme(name, **spec)
+    return scheme
 
 
 def _readers(task: dict, scheme) -> list[tuple[dict, Any]]:

@@ -29,7 +29,7 @@ from experiments import trials as trials_module
 from experiments.config import resolve_config
 from experiments.paper import TABLE1_DINO, TABLE2_FOOT_EER, paper_values
 from experiments.plots import redraw
-from experiments.runner import RunLock, compare_trials, plan_tasks, run
+from experiments.runner import RunLock, compare_trials, granularity, plan_tasks, run
 from experiments.trials import correct_key
 from meshmark.errors import ConfigError
 from meshmark.keys import canonical_key, derive_seed, key_fingerprint
@@ -405,6 +405,74 @@ def test_a_killed_run_leaves_a_stale_lock_that_the_next_run_takes_over(tmp_path)
     assert resumed["n_tasks_skipped"] == done_before < resumed["n_tasks"]
     clean = tmp_path / "clean"
     quiet_run(path, clean)
+    assert compare_trials(read_trials(clean), read_trials(out))
+
+
+def test_tasks_are_sized_to_the_run_and_the_workers(tmp_path):
+    from experiments.runner import TASKS_PER_WORKER, WORK_PER_TASK
+
+    keys = {"correct": 200, "wrong": 200, "seed": 3}
+    attacks = [{"name": "none", "levels": [0]}, {"name": "simplify", "levels": [0.0, 0.3]},
+               {"name": "noise", "levels": [0.1, 0.2]}]
+    resolved = resolve_config(write_config(tmp_path, keys=keys, attacks=attacks))
+    for workers in (1, 2, 4):
+        sizes = granularity(resolved, workers)
+        tasks = plan_tasks(resolved, sizes)
+        correct = [t for t in tasks if t["kind"] == "correct"]
+        assert len(correct) >= TASKS_PER_WORKER * workers  # a SIGKILL loses about 1/24 of the run
+        assert all(len(t["keys"]) * 5 <= WORK_PER_TASK for t in correct)
+        randomised = [t for t in tasks if t["kind"] == "original" and t["attack"]["name"] == "noise"]
+        assert len(randomised) >= TASKS_PER_WORKER * workers
+    assert granularity(resolved, 1)["correct"] > granularity(resolved, 4)["correct"]
+    many = resolve_config(write_config(tmp_path, name="many", keys={**keys, "correct": 5000},
+                                       attacks=attacks))
+    assert granularity(many, 2)["correct"] * 5 <= WORK_PER_TASK  # large runs: more tasks, not longer ones
+    fixed = resolve_config(write_config(tmp_path, name="fixed", keys={**keys, "per_task": 7},
+                                        attacks=attacks))
+    assert granularity(fixed, 4) == {"correct": 7, "stochastic": 7}
+
+
+def test_a_run_resumed_with_another_worker_count_keeps_its_finished_tasks(tmp_path):
+    keys = {"correct": 48, "wrong": 8, "seed": 3}
+    path = write_config(tmp_path, keys=keys, executor={"kind": "local", "workers": 1})
+    out = tmp_path / "out"
+    first = quiet_run(path, out, executor="serial")
+    shards = sorted((out / "shards").glob("*.parquet"))
+    for shard in shards[::3]:
+        shard.unlink()
+    resumed = quiet_run(path, out, executor="local", workers=2)  # would cut the keys finer
+    assert resumed["n_tasks"] == first["n_tasks"] and resumed["n_tasks_run"] == len(shards[::3])
+    clean = tmp_path / "clean"
+    quiet_run(path, clean, executor="local", workers=2)
+    assert compare_trials(read_trials(clean), read_trials(out))
+
+
+def test_a_run_killed_half_way_resumes_the_other_half_to_the_same_rows(tmp_path):
+    path = write_config(tmp_path, scheme={"name": "fake-exp", "delay": 0.02},
+                        keys={"correct": 60, "wrong": 20, "seed": 3},
+                        executor={"kind": "local", "workers": 2})
+    out = tmp_path / "out"
+    script = textwrap.dedent(f"""
+        from experiments.runner import run
+        run({str(path)!r}, out_dir={str(out)!r}, progress=False, verbose=False, figures=False)
+    """)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
+    resolved = resolve_config(path)
+    n_tasks = len(plan_tasks(resolved, granularity(resolved, 2)))
+    child = subprocess.Popen([sys.executable, "-c", script], env=env, cwd=str(REPO))
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list((out / "shards").glob("*.parquet"))) < 0.5 * n_tasks:
+            time.sleep(0.01)
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    done = len(list((out / "shards").glob("*.parquet")))
+    assert 0.5 * n_tasks <= done < n_tasks, "killed too late to test anything"
+    resumed = quiet_run(path, out, workers=2)
+    assert resumed["n_tasks_skipped"] == done and resumed["n_tasks_run"] <= 0.6 * resumed["n_tasks"]
+    clean = tmp_path / "clean"
+    quiet_run(path, clean, workers=2)
     assert compare_trials(read_trials(clean), read_trials(out))
 
 

@@ -68,25 +68,56 @@ def label_vertices(
     their ids.  For each angle the nearest vertex is taken; a labelled one (marked or
     in a marked vertex's support) makes the procedure advance to the next angle.
     """
-    pos = np.searchsorted(theta_sorted, angles)
-    pos = np.clip(pos, 1, theta_sorted.size - 1)
-    left_closer = (angles - theta_sorted[pos - 1]) <= (theta_sorted[pos] - angles)
-    nearest = order[np.where(left_closer, pos - 1, pos)]
     if with_self is None:
         with_self = _with_self(support)
     # decisions never depend on later angles: decide a prefix, lengthen it only if needed
-    size = min(nearest.size, 2 * n_marks)
+    size = min(angles.size, 2 * n_marks)
     while True:
-        accepted = _greedy_in_order(nearest[:size], with_self)
-        if accepted.sum() >= n_marks or size == nearest.size:
+        nearest = _nearest(theta_sorted, order, angles[:size])
+        accepted = _greedy_in_order(nearest, with_self)
+        if accepted.sum() >= n_marks or size == angles.size:
             break
-        size = min(nearest.size, 2 * size)
+        size = min(angles.size, 2 * size)
     chosen = np.flatnonzero(accepted)[:n_marks]
     return nearest[chosen].astype(np.int64), bits[chosen].astype(np.int8)
 
 
+def _nearest(theta_sorted: np.ndarray, order: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """The vertex nearest in θ to each angle (the left one on a tie)."""
+    pos = np.searchsorted(theta_sorted, angles)
+    pos = np.clip(pos, 1, theta_sorted.size - 1)
+    left_closer = (angles - theta_sorted[pos - 1]) <= (theta_sorted[pos] - angles)
+    return order[np.where(left_closer, pos - 1, pos)]
+
+
 def _with_self(support: sp.csr_matrix) -> sp.csr_matrix:
     return (support + sp.identity(support.shape[0], dtype=support.dtype, format="csr")).tocsr()
+
+
+def _conflicts(candidates: np.ndarray, with_self: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which candidates repeat an earlier one, and the pairs ``(i, j)``, ``i < j``, of the others
+    where ``candidates[j]`` is in the row of ``candidates[i]`` (the stored entries of
+    ``with_self[candidates][:, candidates]``, found without building that matrix).
+
+    A repeated vertex is never marked: its first occurrence is marked, or was blocked by an
+    earlier marked candidate whose row holds the vertex.  So repeats take no part in the
+    pairs, and the rule's outcome is unchanged."""
+    by_vertex = np.argsort(candidates, kind="stable")
+    ordered = candidates[by_vertex]
+    new_vertex = np.ones(candidates.size, dtype=bool)
+    new_vertex[1:] = ordered[1:] != ordered[:-1]
+    first_seen = by_vertex[new_vertex]  # index of each vertex's first occurrence
+    repeat = np.ones(candidates.size, dtype=bool)
+    repeat[first_seen] = False
+    slot = np.full(with_self.shape[0], -1, dtype=np.int64)
+    slot[candidates[first_seen]] = first_seen
+    indptr, indices = with_self.indptr, with_self.indices
+    start, stop = indptr[candidates[first_seen]], indptr[candidates[first_seen] + 1]
+    size = stop - start
+    row = np.repeat(first_seen, size)
+    later = slot[indices[np.repeat(start - np.cumsum(size) + size, size) + np.arange(int(size.sum()))]]
+    earlier = later > row  # also drops the columns that are no candidate (-1)
+    return repeat, row[earlier], later[earlier]
 
 
 def _greedy_in_order(candidates: np.ndarray, with_self: sp.csr_matrix) -> np.ndarray:
@@ -97,11 +128,10 @@ def _greedy_in_order(candidates: np.ndarray, with_self: sp.csr_matrix) -> np.nda
     no earlier conflicting candidate is marked; a round decides every candidate whose
     earlier conflicts are all decided, so the result equals the one-by-one loop (tested).
     """
-    conflict = with_self[candidates][:, candidates].tocoo()
-    earlier = conflict.row < conflict.col
-    first, later = conflict.row[earlier], conflict.col[earlier]
+    repeat, first, later = _conflicts(candidates, with_self)
     m = candidates.size
     status = np.zeros(m, dtype=np.int8)  # 0 undecided, 1 marked, 2 skipped
+    status[repeat] = 2
     while True:
         undecided = status == 0
         if not undecided.any():
@@ -111,6 +141,11 @@ def _greedy_in_order(candidates: np.ndarray, with_self: sp.csr_matrix) -> np.nda
         status[undecided & blocked] = 2
         status[undecided & ~blocked & ~waiting] = 1
 
+
+
+#: key sequences drawn in this process, by (scheme name, length, key)
+_SEQUENCES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_SEQUENCES_MAX = 4096
 
 
 @register_scheme("poa")
@@ -185,9 +220,17 @@ class POA(Scheme):
 
     def sequence(self, key: Key) -> tuple[np.ndarray, np.ndarray]:
         """The key's angles ``θ_i^w`` (radians, uniform in [0, π]) and bits ``w_i`` (Sec. 2.2)."""
-        positions, labels = key_streams(self.name, key)
         count = self._params["n_marks"] * self._params["draws_per_mark"]
-        return positions.uniform(count) * math.pi, labels.signs(count)
+        entry = (self.name, count, key)
+        found = _SEQUENCES.get(entry)
+        if found is None:  # cached for the process: the reference keys recur on every suspect mesh
+            if len(_SEQUENCES) >= _SEQUENCES_MAX:
+                _SEQUENCES.clear()
+            positions, labels = key_streams(self.name, key)
+            angles, bits = positions.uniform(count) * math.pi, labels.signs(count)
+            angles.flags.writeable = bits.flags.writeable = False
+            found = _SEQUENCES[entry] = (angles, bits)
+        return found
 
     def _frame(self, vertices: np.ndarray, faces: np.ndarray, name: str):
         return scheme_frame(self, vertices, faces, name)

@@ -49,10 +49,15 @@ from .spoa_tails import (
     membership,
     prepared_from,
     range_members,
+    search_many,
     side_stats,
-    tail_count,
+    tail_counts,
     usable,
 )
+
+#: intervals drawn in this process, by (scheme name, t, ε, key)
+_INTERVALS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_INTERVALS_MAX = 8192
 
 
 @register_scheme("spoa")
@@ -142,14 +147,17 @@ class SPOA(Scheme):
     def intervals(self, key: Key) -> tuple[np.ndarray, np.ndarray]:
         """Start angles (radians) and labels ``w_m`` of the key's labelled intervals (App. B).
 
-        Cached per scheme instance (the reference keys recur on every suspect mesh).
+        Cached for the process by scheme, ``t``, ``ε`` and key (read-only arrays): the
+        reference keys recur on every suspect mesh, whichever scheme object reads it.
         """
-        cache = self.__dict__.setdefault("_interval_cache", {})
-        found = cache.get(key)
+        entry = (self.name, self.t, self.eps, key)
+        found = _INTERVALS.get(entry)
         if found is None:
-            if len(cache) > 4096:
-                cache.clear()
-            found = cache[key] = self._draw_intervals(key)
+            if len(_INTERVALS) >= _INTERVALS_MAX:
+                _INTERVALS.clear()
+            starts, w = self._draw_intervals(key)
+            starts.flags.writeable = w.flags.writeable = False
+            found = _INTERVALS[entry] = (starts, w)
         return found
 
     def _draw_intervals(self, key: Key) -> tuple[np.ndarray, np.ndarray]:
@@ -199,9 +207,12 @@ class SPOA(Scheme):
         return {"n_valid": prepared.n_valid, "n_unused": prepared.n_unused}
 
     # ---- detection (eq 26-27), vectorised over keys ------------------------------------
-    def _interval_stats(self, theta: np.ndarray, prefix: np.ndarray, starts: np.ndarray, orientation: int):
-        lo = np.searchsorted(theta, starts, side="left")
-        hi = np.searchsorted(theta, starts + self.t, side="left")
+    def _interval_stats(self, theta: np.ndarray, prefix: np.ndarray, starts: np.ndarray, orientation: int,
+                        order: np.ndarray | None = None):
+        """Each interval's range of the θ order and its side statistics (``order``: the argsort
+        of ``starts``, if known)."""
+        lo = search_many(theta, starts, "left", order)
+        hi = search_many(theta, starts + self.t, "left", order)  # x ↦ x + t keeps the order
         lo_p, hi_p = in_prefix_order(lo, hi, theta.size, orientation)
         n_neg, n_pos, ss_neg, ss_pos, s_l, s_r = side_stats(prefix, lo_p, hi_p)
         return lo, hi, n_neg, n_pos, s_l, s_r
@@ -242,7 +253,8 @@ class SPOA(Scheme):
         self, prepared: SpoaPrepared, keys: Sequence[Key], thresholds: Sequence[float], contrast: bool = False
     ) -> np.ndarray:
         """``D_w`` (eq 26–27) of each key and orientation with each ``b`` of ``thresholds``,
-        shape (len(thresholds), len(keys), 2); the intervals' statistics are read once.
+        shape (len(thresholds), len(keys), 2); the intervals' statistics are read once, and the
+        tails of both orientations, every threshold and every key are counted in one call.
 
         ``contrast`` (beyond the paper): per interval, the labelled tail's share minus the
         opposite tail's, the members of the other side beyond ``b`` times the labelled side's
@@ -250,36 +262,43 @@ class SPOA(Scheme):
         intervals whose two sides both have a deviation."""
         keys = list(keys)
         starts, w, key_of = self._concatenated_intervals(keys)
-        out = np.full((len(thresholds), len(keys), 2), np.nan)
+        n = prepared.theta_sorted[0].size
+        order = np.argsort(starts) if starts.size >= 1024 else None  # shared by all four lookups
+        ranges, groups, tails = [], [], []
         for o in (0, 1):
-            theta, prefix = prepared.theta_sorted[o], prepared.prefix
-            lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(theta, prefix, starts, o)
-            count = hi - lo
-            use = self._usable(count, n_neg, n_pos, w)
+            lo, hi, n_neg, n_pos, s_l, s_r = self._interval_stats(prepared.theta_sorted[o], prepared.prefix,
+                                                                  starts, o, order)
+            use = self._usable(hi - lo, n_neg, n_pos, w)
             if contrast:
                 use &= (n_neg >= 2) & (n_pos >= 2)
-            lo_u, hi_u, cnt_u = lo[use], hi[use], count[use]
+            ranges.append(in_prefix_order(lo[use], hi[use], n, o))  # the same members in orientation 0
+            groups.append(o * len(keys) + key_of[use])
             plus = w[use] > 0
             # (upper tail?, the deviation that bounds it): the labelled tail (eq 26), then the opposite
-            tails = [(plus, np.where(w > 0, s_l, s_r)[use])]
-            if contrast:
-                tails.append((~plus, np.where(w > 0, s_r, s_l)[use]))
-            k_use = key_of[use]
-            n_int = np.bincount(k_use, minlength=len(keys))
-            direct = (prepared._counter is None
-                      and cnt_u.sum() * len(thresholds) * len(tails) <= DIRECT_COUNT_FACTOR * theta.size)
-            members = [None] * len(tails)
-            if direct:  # few keys: compare each member, cheaper than building the range counter
-                rows, positions = range_members(lo_u, cnt_u)
-                seg = prepared.d_sorted[o][positions]
-                members = [(rows, seg, upper[rows], sigma[rows]) for upper, sigma in tails]
-            for t, b in enumerate(thresholds):
-                tail = tail_count(prepared, o, lo_u, hi_u, cnt_u, members[0], tails[0], b)
-                if contrast:
-                    tail = tail - tail_count(prepared, o, lo_u, hi_u, cnt_u, members[1], tails[1], b)
-                ratio = tail / cnt_u  # eq 26
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    out[t, :, o] = np.bincount(k_use, weights=ratio, minlength=len(keys)) / n_int  # eq 27
+            labelled = [(plus, np.where(plus, s_l[use], s_r[use]))]
+            tails.append(labelled + ([(~plus, np.where(plus, s_r[use], s_l[use]))] if contrast else []))
+        lo_u = np.concatenate([r[0] for r in ranges])
+        hi_u = np.concatenate([r[1] for r in ranges])
+        group = np.concatenate(groups)
+        tail_sides = [tuple(np.concatenate([t[i][k] for t in tails]) for k in (0, 1))
+                      for i in range(len(tails[0]))]
+        size = hi_u - lo_u
+        n_members = int(size.sum())
+        direct = prepared._counter is None and n_members * len(thresholds) * len(tail_sides) <= (
+            DIRECT_COUNT_FACTOR * 2 * n)
+        members = None
+        if direct:  # few keys: compare each member, cheaper than building the range counter
+            rows, positions = range_members(lo_u, size)
+            members = (rows, prepared.d_sorted[0][positions])
+        counts = tail_counts(prepared, lo_u, hi_u, members, tail_sides, thresholds)
+        n_int = np.bincount(group, minlength=2 * len(keys))
+        out = np.full((len(thresholds), len(keys), 2), np.nan)
+        for t, count in enumerate(counts):
+            tail = count[0] - count[1] if contrast else count[0]
+            ratio = tail / size  # eq 26
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = np.bincount(group, weights=ratio, minlength=2 * len(keys)) / n_int  # eq 27
+            out[t] = mean.reshape(2, len(keys)).T
         return out
 
     # ---- embedding (eq 20, G1/G2) -------------------------------------------------------

@@ -10,18 +10,21 @@ are differences of the cumulative sums plus a count of the members beyond ``b·�
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 
 class RangeCounter:
-    """Counts ``#{i in [lo, hi) : d_i > τ}`` for many ranges at once, exactly.
+    """Counts ``#{i in [lo, hi) : rank_i < q}`` for many ranges at once, exactly.
 
-    ``d`` is in θ order.  Its ranks are stored sorted within blocks of ``B`` positions
-    (``B`` a power of two), so a range costs a branch-free binary search of ``log2 B``
-    steps per whole block plus ≤ 2B comparisons at its ends, instead of one comparison
-    per member: scoring hundreds of keys stays cheap.
+    ``d`` is in θ order and ``rank_i`` is the rank of ``d_i`` among all values.  The ranks are
+    held in a wavelet matrix (Claude, Navarro & Ordóñez, SPIRE 2012): one bit plane per bit
+    of a rank, each stably partitioned by its bit, with the running count of zeros.  A query
+    descends the ``log2 n`` planes, and every step is one vectorised operation over all
+    queries, so a range costs ``O(log n)`` whatever its length: scoring hundreds of keys stays
+    cheap.
 
     Examples
     --------
@@ -34,52 +37,38 @@ class RangeCounter:
     def __init__(self, d: np.ndarray) -> None:
         n = d.size
         self.n = n
-        self.block = int(max(8, 2 ** round(np.log2(max(np.sqrt(n / 128.0), 1.0)))))
         order = np.argsort(d)  # tie order is irrelevant: counts compare values
         self.values = d[order]
-        self.rank = np.empty(n, dtype=np.int64)
-        self.rank[order] = np.arange(n)
-        n_blocks = -(-n // self.block)
-        padded = np.full(n_blocks * self.block, n, dtype=np.int64)  # padding is never < q
-        padded[:n] = self.rank
-        self.block_sorted = np.sort(padded.reshape(n_blocks, self.block), axis=1).ravel()
-
-    def _count_in_blocks(self, blocks: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """``#{rank < q}`` in each of ``blocks``: binary search in the block's sorted ranks."""
-        B, flat = self.block, self.block_sorted
-        base = blocks * B
-        pos = np.zeros(blocks.size, dtype=np.int64)
-        step = B // 2
-        while step:
-            candidate = pos + step
-            pos = np.where(flat[base + candidate - 1] < q, candidate, pos)
-            step //= 2
-        return pos + (flat[base + pos] < q)
+        index = np.int32 if n < np.iinfo(np.int32).max else np.int64
+        self.rank = np.empty(n, dtype=index)
+        self.rank[order] = np.arange(n, dtype=index)
+        self.n_bits = max(1, (n - 1).bit_length())
+        # zeros[p, i]: zeros among the first i entries of plane p (planes from the top bit down)
+        self.zeros = np.zeros((self.n_bits, n + 1), dtype=index)
+        self.n_zeros = np.empty(self.n_bits, dtype=index)
+        plane = self.rank
+        for p, bit in enumerate(range(self.n_bits - 1, -1, -1)):
+            zero = ((plane >> bit) & 1) == 0
+            np.cumsum(zero, out=self.zeros[p, 1:])
+            self.n_zeros[p] = self.zeros[p, n]
+            plane = np.concatenate((plane[zero], plane[~zero]))  # stable: zeros first
 
     def count_below(self, lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """``#{i in [lo, hi) : rank_i < q}`` per range."""
-        B = self.block
-        first = -(-lo // B)  # first whole block
-        last = hi // B  # one past the last whole block
-        whole = np.maximum(last - first, 0)
-        out = np.zeros(lo.size, dtype=np.int64)
-        n_whole = int(whole.sum())
-        if n_whole:
-            rows = np.repeat(np.arange(lo.size), whole)
-            blocks = np.repeat(first - np.cumsum(whole) + whole, whole) + np.arange(n_whole)
-            found = self._count_in_blocks(blocks, q[rows])
-            out = (out + np.bincount(rows, weights=found, minlength=lo.size)).astype(np.int64)
-        # ends: [lo, first·B) and [last·B, hi), or all of [lo, hi) inside one block
-        inside = whole == 0
-        head_end = np.where(inside, hi, np.minimum(first * B, hi))
-        tail_start = np.where(inside, hi, last * B)
-        for start, stop in ((lo, head_end), (tail_start, hi)):
-            size = np.maximum(stop - start, 0)
-            if int(size.sum()):
-                rows, members = range_members(start, size)
-                hit = self.rank[members] < q[rows]
-                out += np.bincount(rows, weights=hit, minlength=lo.size).astype(np.int64)
-        return out
+        """``#{i in [lo, hi) : rank_i < q}`` per range (``0 <= q <= n``)."""
+        index = self.zeros.dtype
+        lo, hi, q = lo.astype(index), hi.astype(index), np.asarray(q).astype(index)
+        everything = q >= (1 << self.n_bits)  # q = n = 2**bits: every member counts
+        size = hi - lo
+        count = np.zeros(lo.size, dtype=np.int64)
+        for p, bit in enumerate(range(self.n_bits - 1, -1, -1)):
+            zeros = self.zeros[p]
+            zero_lo, zero_hi = zeros[lo], zeros[hi]
+            one = ((q >> bit) & 1).astype(bool)
+            # q has a 1 here: every member with a 0 here is below q; follow the 1s, else the 0s
+            count += np.where(one, zero_hi - zero_lo, 0)
+            lo = np.where(one, self.n_zeros[p] + lo - zero_lo, zero_lo)
+            hi = np.where(one, self.n_zeros[p] + hi - zero_hi, zero_hi)
+        return np.where(everything, size, count)
 
 
 @dataclass
@@ -141,6 +130,21 @@ def prefix_sums(d: np.ndarray) -> np.ndarray:
 DIRECT_COUNT_FACTOR = 4
 
 
+def search_many(
+    a: np.ndarray, x: np.ndarray, side: str = "left", order: np.ndarray | None = None
+) -> np.ndarray:
+    """``np.searchsorted(a, x, side)`` for many unsorted ``x``, the same positions, faster:
+    ``x`` is searched in sorted order (``order``, its argsort, if known), so that the search
+    walks ``a`` once instead of missing the cache at every step of every query."""
+    if x.size < 1024:
+        return np.searchsorted(a, x, side=side)
+    if order is None:
+        order = np.argsort(x)
+    out = np.empty(x.size, dtype=np.intp)
+    out[order] = np.searchsorted(a, x[order], side=side)
+    return out
+
+
 def range_members(lo: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Positions ``lo[i] … lo[i] + size[i] − 1`` of all ranges in one array, and each one's range."""
     rows = np.repeat(np.arange(lo.size), size)
@@ -168,29 +172,42 @@ def side_stats(prefix: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     return n_neg, n_pos, ss_neg, ss_pos, sigma_l, sigma_r
 
 
-def tail_count(prepared: SpoaPrepared, orientation: int, lo: np.ndarray, hi: np.ndarray, size: np.ndarray,
-               members, tail: tuple, b: float) -> np.ndarray:
-    """Members of each range ``lo:hi`` of ``orientation`` in a tail of eq 26: ``d_r > bσ`` where
-    ``upper``, else ``d_r < −bσ``; ``tail = (upper, σ)`` per range.  ``members``:
-    ``(rows, d_r, upper, σ)`` of every member, to compare directly, or None to ask the range
-    counter."""
+def tail_counts(
+    prepared: SpoaPrepared,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    members: tuple[np.ndarray, np.ndarray] | None,
+    tails: list[tuple[np.ndarray, np.ndarray]],
+    thresholds: Sequence[float],
+) -> list[list[np.ndarray]]:
+    """Members of each range ``lo:hi`` (orientation 0's order) in the tails of eq 26, for every
+    ``b`` of ``thresholds`` (outer list) and every tail ``(upper, σ)`` of ``tails`` (inner
+    list, arrays per range): ``d_r > bσ`` where ``upper``, else ``d_r < −bσ``.
+
+    ``members``: ``(range of each member, its d_r)``, to compare directly, or None to ask the
+    range counter, all thresholds and tails in one query."""
     if members is not None:
-        rows, seg, upper_rows, sigma_rows = members
-        thr = b * sigma_rows
-        hit = np.where(upper_rows, seg > thr, seg < -thr)  # eq 26
-        return np.bincount(rows, weights=hit, minlength=lo.size)
-    upper, sigma = tail
-    thr = b * sigma
+        rows, seg = members
+        out = []
+        for b in thresholds:
+            per_tail = []
+            for upper, sigma in tails:
+                thr = b * sigma[rows]
+                hit = np.where(upper[rows], seg > thr, seg < -thr)  # eq 26
+                per_tail.append(np.bincount(rows, weights=hit, minlength=lo.size))
+            out.append(per_tail)
+        return out
     counter = prepared.counter
+    upper = np.concatenate([u for _ in thresholds for u, _s in tails])
+    thr = np.concatenate([b * sigma for b in thresholds for _u, sigma in tails])
     # upper: #(d_r > bσ) = N − #(d_r ≤ bσ); lower: #(d_r < −bσ)   (eq 26)
-    q = np.where(
-        upper,
-        np.searchsorted(counter.values, thr, side="right"),
-        np.searchsorted(counter.values, -thr, side="left"),
-    )
-    # one counter for both signs: orientation 1 is orientation 0 reversed
-    below = counter.count_below(*in_prefix_order(lo, hi, counter.n, orientation), q)
-    return np.where(upper, size - below, below)
+    q = np.empty(upper.size, dtype=np.intp)
+    q[upper] = search_many(counter.values, thr[upper], side="right")
+    q[~upper] = search_many(counter.values, -thr[~upper], side="left")
+    repeat = len(thresholds) * len(tails)
+    below = counter.count_below(np.tile(lo, repeat), np.tile(hi, repeat), q)
+    counts = np.where(upper, np.tile(hi - lo, repeat) - below, below).reshape(len(thresholds), len(tails), -1)
+    return [list(per_threshold) for per_threshold in counts]
 
 
 # ---- interval membership of the vertices of a mesh being marked ---------------------------------
