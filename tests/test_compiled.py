@@ -184,3 +184,17 @@ def test_the_compiled_membership_equals_numpys_at_the_edges(monkeypatch):
         members[mode] = scheme._membership(sparse, d, valid, starts, w)
     assert np.array_equal(members["never"], members["always"])
     assert (members["always"] == -1).mean() > 0.99
+
+
+@pytest.mark.parametrize("statistic", ["tail", "tail-contrast"])
+def test_the_compiled_tail_counts_give_numpys_ratios(small_bunny, statistic, monkeypatch):
+    """Few keys (direct comparison), many (the range counter) and the kernel: the same D_w."""
+    scheme = get_scheme("spoa-robust", statistic=statistic) if statistic != "tail" else get_scheme("spoa")
+    marked, _ = scheme.embed(small_bunny, "tails-key-2026")
+    for keys in (["tails-key-2026"], [f"k{i}" for i in range(40)]):
+        found = {}
+        for mode in ("never", "always"):
+            monkeypatch.setenv("MESHMARK_COMPILED", mode)
+            found[mode] = scheme.ratios_by_orientation(scheme.prepare(marked), keys)
+        assert np.array_equal(found["never"], found["always"], equal_nan=True)
+        assert np.isfinite(found["always"]).all()

@@ -129,9 +129,11 @@ def test_vectorised_ratios_match_per_interval(small_bunny):
             assert batch[i, o] == pytest.approx(np.nanmean(scheme.interval_ratios(prepared, key, o)))
 
 
-def test_direct_count_and_range_counter_give_the_same_ratios(small_bunny):
+def test_direct_count_and_range_counter_give_the_same_ratios(small_bunny, monkeypatch):
     """Few keys are counted member by member, many through the range counter: the same bits."""
     from meshmark.schemes.spoa import DIRECT_COUNT_FACTOR
+
+    monkeypatch.setenv("MESHMARK_COMPILED", "never")  # the numpy paths (the kernel: test_compiled)
 
     scheme = get_scheme("spoa")
     marked, _ = scheme.embed(small_bunny, "k0")

@@ -43,6 +43,7 @@ from .common import cached_embedding_operator, cached_operator, make_report, sch
 from .spoa_cut import CutState, SideSums, compiled_cut_passes, cut_passes, tail_thresholds
 from .spoa_tails import (
     DIRECT_COUNT_FACTOR,
+    TAIL_KERNEL_MIN_VERTICES,
     SpoaPrepared,
     in_prefix_order,
     interval_rows,
@@ -284,8 +285,8 @@ class SPOA(Scheme):
                       for i in range(len(tails[0]))]
         size = hi_u - lo_u
         n_members = int(size.sum())
-        direct = prepared._counter is None and n_members * len(thresholds) * len(tail_sides) <= (
-            DIRECT_COUNT_FACTOR * 2 * n)
+        direct = (prepared._counter is None and not compiled.active(n, TAIL_KERNEL_MIN_VERTICES)
+                  and n_members * len(thresholds) * len(tail_sides) <= DIRECT_COUNT_FACTOR * 2 * n)
         members = None
         if direct:  # few keys: compare each member, cheaper than building the range counter
             rows, positions = range_members(lo_u, size)

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import compiled
+
 
 class RangeCounter:
     """Counts ``#{i in [lo, hi) : rank_i < q}`` for many ranges at once, exactly.
@@ -128,6 +130,8 @@ def prefix_sums(d: np.ndarray) -> np.ndarray:
 #: below this many members per vertex (all keys, one orientation), the tail counts compare the
 #: members directly instead of building the :class:`RangeCounter` (same counts exactly)
 DIRECT_COUNT_FACTOR = 4
+#: with numba loaded, the compiled tail counts run from this size (they beat both numpy paths)
+TAIL_KERNEL_MIN_VERTICES = 1000
 
 
 def search_many(
@@ -186,6 +190,15 @@ def tail_counts(
 
     ``members``: ``(range of each member, its d_r)``, to compare directly, or None to ask the
     range counter, all thresholds and tails in one query."""
+    n = prepared.d_sorted[0].size
+    if compiled.active(n, TAIL_KERNEL_MIN_VERTICES):  # numba is loaded: compare every member, compiled
+        from ..compiled.tails import tail_counts as compiled_counts
+
+        upper = np.concatenate([u for _ in thresholds for u, _s in tails])
+        thr = np.concatenate([b * sigma for b in thresholds for _u, sigma in tails])
+        repeat = len(thresholds) * len(tails)
+        counts = compiled_counts(prepared.d_sorted[0], np.tile(lo, repeat), np.tile(hi, repeat), upper, thr)
+        return [list(per_threshold) for per_threshold in counts.reshape(len(thresholds), len(tails), -1)]
     if members is not None:
         rows, seg = members
         out = []
@@ -242,8 +255,6 @@ def interval_rows(starts: np.ndarray, theta: np.ndarray, t: float) -> tuple[np.n
 
 def membership(theta, d, valid, starts, w, t: float, min_count: int):
     """Interval index of each vertex: −1 outside labelled, usable intervals."""
-    from .. import compiled
-
     if compiled.active(theta.size):  # the same indices, in two passes over the vertices
         from ..compiled.cut import membership as compiled_membership
 
