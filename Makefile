@@ -16,8 +16,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	@# setuptools warns that an editable install reads the working tree: that is the point here
 	PYTHONWARNINGS='ignore:Editable installation' $(PY) -m pip install --quiet -e '.[all,dev]'
-	@# compile the numba kernels (cut passes, membership, ring-1 neighbourhood) once now: numba caches them
-	MESHMARK_COMPILED=always $(PY) -W ignore -c "import meshmark; meshmark.embed(meshmark.data.load('bunny-small'), key='compile-spoa-kernel', scheme='spoa')"
+	@# compile the numba kernels (cut passes, membership, ring-1 neighbourhood, Bezier patch, tail
+	@# counts) once now: numba caches them
+	MESHMARK_COMPILED=always $(PY) -W ignore -c "import meshmark; m = meshmark.data.load('bunny-small'); meshmark.embed(m, key='compile-spoa-kernel', scheme='spoa'); s = meshmark.get_scheme('spoa', operator='bezier'); s.detect(s.embed(m, 'compile-bezier-kernel')[0], 'compile-bezier-kernel')"
+	@# byte-compile the project now: with PYTHONDONTWRITEBYTECODE set, every command would compile it again
+	$(PY) -m compileall -q meshmark attacks experiments
 	@touch $(STAMP)
 
 test: $(STAMP)

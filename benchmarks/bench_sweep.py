@@ -1,4 +1,4 @@
-"""`make bench-sweep`: a key sweep against the decimator's own time, in one run.
+"""`make bench-sweep`: a key sweep against the decimator's own time, and a sweep killed half-way.
 
 The decimations of a sweep's protocol are a floor that no sweep can go below.  This script
 times fast-simplification alone for those decimations (the same meshes, levels, number of
@@ -6,18 +6,44 @@ decimations and worker processes: one call per decimation, on the mesh the proto
 decimates), then runs the sweep itself into a temporary directory, and prints both times and
 their ratio.
 
-Run: ``python benchmarks/bench_sweep.py [--config configs/table2.yaml] [--keys N] [--workers W]``.
+``--kill-at F`` measures resumption instead: a run (by default the Bunny, 100 + 100 keys,
+0/10/20 % decimation, 2 workers) is timed uninterrupted, then started again in a new process and
+killed with SIGKILL after ``F`` of that time, and resumed; the script prints how long the
+resumed run took against the uninterrupted one, and whether its rows equal the uninterrupted
+run's, row for row.
+
+Run: ``python benchmarks/bench_sweep.py [--config configs/table2.yaml] [--keys N] [--workers W]``
+or ``python benchmarks/bench_sweep.py --kill-at 0.5``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
+import subprocess
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
+
+#: the targets: a whole run at most this many times the decimator's own time (eq 11 / eq 14), and
+#: a run resumed after a SIGKILL half-way at most this share of an uninterrupted run
+SWEEP_TARGETS = {"mean": 1.3, "bezier": 1.5}
+RESUME_TARGET = 0.6
+KILL_CONFIG = """\
+name: bench-kill
+meshes: [bunny]
+scheme: {name: spoa, t_deg: 1.4, b: 0.6, operator: mean}
+keys: {correct: 100, wrong: 100, seed: 0}
+attacks:
+  - {name: simplify, levels: [0.0, 0.1, 0.2]}
+executor: {kind: local, workers: 2}
+detector: {n_reference: 64}
+"""
 
 
 def _decimate(job: tuple[str, float, int]) -> float:
@@ -58,30 +84,73 @@ def decimator_floor(resolved, workers: int) -> tuple[float, int]:
     return time.perf_counter() - started, total
 
 
+def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> None:
+    from experiments.config import resolve_config
+    from experiments.runner import run
+
+    resolved = resolve_config(config, keys=keys)
+    workers = workers or resolved.config.executor.workers
+    floor, count = decimator_floor(resolved, workers)
+    print(f"decimator alone: {count} fast-simplification calls on {workers} workers, {floor:.1f} s wall")
+    with tempfile.TemporaryDirectory() as out:
+        summary = run(config, keys=keys, workers=workers, out_dir=out, progress=False, verbose=False)
+    timing = summary["timing"]
+    operators = {scheme.get("operator", "mean") for scheme in resolved.schemes}
+    target = max(SWEEP_TARGETS.get(op, SWEEP_TARGETS["bezier"]) for op in operators)
+    print(f"sweep ({resolved.config.name}, {summary['n_rows']} trials, {summary['n_tasks']} tasks): compute "
+          f"{timing['compute_wall']:.1f} s, with tables and figures {timing['wall']:.1f} s wall; "
+          f"worker-seconds: embed {timing['embed']:.0f}, attack {timing['attack']:.0f}, "
+          f"detect {timing['detect']:.0f}, other {timing['other']:.0f}")
+    print(f"ratio to the decimator alone: compute {timing['compute_wall'] / floor:.2f}x, "
+          f"whole run {timing['wall'] / floor:.2f}x (target {target:.1f}x)")
+
+
+def _run_command(config: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "experiments.cli", "run", str(config), "--out", str(out), "--no-figures"]
+
+
+def killed_and_resumed(kill_at: float) -> None:
+    import pandas as pd
+
+    from experiments.runner import compare_trials
+
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    with tempfile.TemporaryDirectory() as tmp:
+        config = Path(tmp) / "bench-kill.yaml"
+        config.write_text(KILL_CONFIG)
+        clean, killed = Path(tmp) / "clean", Path(tmp) / "killed"
+        started = time.perf_counter()
+        subprocess.run(_run_command(config, clean), env=env, check=True, capture_output=True)
+        whole = time.perf_counter() - started
+        child = subprocess.Popen(_run_command(config, killed), env=env, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL, start_new_session=True)
+        time.sleep(kill_at * whole)
+        os.killpg(child.pid, signal.SIGKILL)  # the run and its workers, no cleanup at all
+        child.wait()
+        shards = len(list((killed / "shards").glob("*.parquet")))
+        started = time.perf_counter()
+        subprocess.run(_run_command(config, killed), env=env, check=True, capture_output=True)
+        resumed = time.perf_counter() - started
+        same = compare_trials(pd.read_parquet(clean / "trials.parquet"),
+                              pd.read_parquet(killed / "trials.parquet"))
+    print(f"uninterrupted run (Bunny, 100 + 100 keys, 0/10/20 %, 2 workers): {whole:.1f} s wall; killed at "
+          f"{kill_at:.0%} ({shards} shards kept), resumed in {resumed:.1f} s = {resumed / whole:.2f} of the "
+          f"uninterrupted run (target {RESUME_TARGET:.2f}); rows equal to the uninterrupted run's: {same}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--config", default="configs/table2.yaml")
     parser.add_argument("--keys", type=int, default=None, help="override both key counts")
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--kill-at", type=float, default=None,
+                        help="measure resumption: kill a run after this share of its time")
     args = parser.parse_args()
-    from experiments.config import resolve_config
-    from experiments.runner import run
-
-    resolved = resolve_config(args.config, keys=args.keys)
-    workers = args.workers or resolved.config.executor.workers
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    floor, count = decimator_floor(resolved, workers)
-    print(f"decimator alone: {count} fast-simplification calls on {workers} workers, {floor:.1f} s wall")
-    with tempfile.TemporaryDirectory() as out:
-        summary = run(args.config, keys=args.keys, workers=workers, out_dir=out, progress=False,
-                      verbose=False)
-    timing = summary["timing"]
-    print(f"sweep ({resolved.config.name}, {summary['n_rows']} trials): compute "
-          f"{timing['compute_wall']:.1f} s, with tables and figures {timing['wall']:.1f} s wall; "
-          f"worker-seconds: embed {timing['embed']:.0f}, attack {timing['attack']:.0f}, "
-          f"detect {timing['detect']:.0f}, other {timing['other']:.0f}")
-    print(f"ratio to the decimator alone: compute {timing['compute_wall'] / floor:.2f}x, "
-          f"whole run {timing['wall'] / floor:.2f}x")
+    if args.kill_at is not None:
+        killed_and_resumed(args.kill_at)
+    else:
+        sweep_against_floor(args.config, args.keys, args.workers)
 
 
 if __name__ == "__main__":

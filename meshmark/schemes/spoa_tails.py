@@ -48,12 +48,18 @@ class RangeCounter:
         # zeros[p, i]: zeros among the first i entries of plane p (planes from the top bit down)
         self.zeros = np.zeros((self.n_bits, n + 1), dtype=index)
         self.n_zeros = np.empty(self.n_bits, dtype=index)
+        position = np.arange(n, dtype=index)
         plane = self.rank
         for p, bit in enumerate(range(self.n_bits - 1, -1, -1)):
-            zero = ((plane >> bit) & 1) == 0
-            np.cumsum(zero, out=self.zeros[p, 1:])
-            self.n_zeros[p] = self.zeros[p, n]
-            plane = np.concatenate((plane[zero], plane[~zero]))  # stable: zeros first
+            one = (plane >> bit) & 1  # 0/1 arithmetic: ~2x faster than boolean masks
+            np.cumsum(1 - one, out=self.zeros[p, 1:])
+            self.n_zeros[p] = n_zeros = self.zeros[p, n]
+            before = self.zeros[p, :n]
+            # stable partition, zeros first: a 0 goes to its count of earlier zeros, a 1 after them all
+            destination = before + one * (n_zeros + position - before - before)
+            partitioned = np.empty_like(plane)
+            partitioned[destination] = plane
+            plane = partitioned
 
     def count_below(self, lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``#{i in [lo, hi) : rank_i < q}`` per range (``0 <= q <= n``)."""
@@ -61,15 +67,15 @@ class RangeCounter:
         lo, hi, q = lo.astype(index), hi.astype(index), np.asarray(q).astype(index)
         everything = q >= (1 << self.n_bits)  # q = n = 2**bits: every member counts
         size = hi - lo
-        count = np.zeros(lo.size, dtype=np.int64)
+        count = np.zeros(lo.size, dtype=index)
         for p, bit in enumerate(range(self.n_bits - 1, -1, -1)):
             zeros = self.zeros[p]
             zero_lo, zero_hi = zeros[lo], zeros[hi]
-            one = ((q >> bit) & 1).astype(bool)
+            one = (q >> bit) & 1
             # q has a 1 here: every member with a 0 here is below q; follow the 1s, else the 0s
-            count += np.where(one, zero_hi - zero_lo, 0)
-            lo = np.where(one, self.n_zeros[p] + lo - zero_lo, zero_lo)
-            hi = np.where(one, self.n_zeros[p] + hi - zero_hi, zero_hi)
+            count += one * (zero_hi - zero_lo)
+            lo = zero_lo + one * (self.n_zeros[p] + lo - zero_lo - zero_lo)
+            hi = zero_hi + one * (self.n_zeros[p] + hi - zero_hi - zero_hi)
         return np.where(everything, size, count)
 
 
