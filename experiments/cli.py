@@ -1,4 +1,5 @@
-"""The ``meshmark`` command line: embed, detect, info, attack, drift, operators, run, plot.
+"""The ``meshmark`` command line: embed, detect, info, attack, drift, operators, run, plot,
+config-schema.
 
 Exit status: 0 when the command ran (whether or not a watermark was detected), 2 for
 bad input or usage (one line on stderr naming the file and the problem), 1 for an
@@ -297,10 +298,18 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from experiments.plots import redraw
+    from experiments.plots import parse_formats, redraw
 
-    for path in redraw(args.results_dir):
+    formats = parse_formats(args.format)
+    for path in redraw(args.results_dir, formats=formats, composite=args.composite):
         print(f"wrote {path}")
+    return 0
+
+
+def cmd_config_schema(args: argparse.Namespace) -> int:
+    from experiments.config import config_schema
+
+    print(json.dumps(config_schema(), indent=2, ensure_ascii=False))
     return 0
 
 
@@ -310,6 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Blind robust watermarking of 3D triangle meshes (POA/SPOA, Zafeiriou et al. 2005).",
         epilog="Keys: --key-file PATH or MESHMARK_KEY keep the key out of shell history.",
     )
+    from meshmark import __version__
+
+    parser.add_argument("--version", action="version", version=f"meshmark {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     def limit_args(p):
@@ -404,7 +416,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", help="redraw the figures of a finished run")
     p.add_argument("results_dir")
+    p.add_argument("--format", default="pdf,png", help="file formats, comma-separated: pdf, png, svg "
+                   "(default pdf,png)")
+    p.add_argument("--composite", action="store_true",
+                   help="also draw each ROC's D_w and z-score panels side by side in one figure")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("config-schema", help="print the JSON schema of the YAML config (for editors)")
+    p.set_defaults(func=cmd_config_schema)
     return parser
 
 

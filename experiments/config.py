@@ -18,7 +18,7 @@ Shape of a config::
     attacks:
       - {name: simplify, levels: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]}   # optional params: {...}
     executor: {kind: local, workers: 2}  # serial | local | dask (address: tcp://...)
-    detector: {n_reference: 64}          # 0: no z-scores
+    detector: {n_reference: 64, p_fa: 1e-6}   # 0 reference keys: no z-scores
     paper: table2                        # optional: the paper's numbers beside ours
 
 Example
@@ -120,6 +120,11 @@ class ExecutorSpec(_Strict):
 
 class DetectorSpec(_Strict):
     n_reference: int = Field(64, ge=0, description="reference keys of the z-score (0: none)")
+    p_fa: float = Field(
+        1e-6, gt=0.0, lt=1.0,
+        description="false-alarm rate of the trials' decision (column detected): z > Φ⁻¹(1 − p_fa), "
+        "the rule of meshmark.detect",
+    )
 
     @field_validator("n_reference")
     @classmethod
@@ -482,6 +487,20 @@ def _reading_scheme(scheme, spec: SchemeSpec, reading: dict[str, Any], where: st
     return read
 
 
+def config_schema() -> dict[str, Any]:
+    """The JSON schema of a YAML config (for editors that complete and check it).
+
+    Examples
+    --------
+    >>> schema = config_schema()
+    >>> schema["title"], "meshes" in schema["required"]
+    ('meshmark experiment config', True)
+    """
+    schema = ExperimentConfig.model_json_schema()
+    schema["title"] = "meshmark experiment config"
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema}
+
+
 def level_text(level: Any) -> str:
     """Canonical text of a level (``0.1``, ``5``, ``stl``), used in seeds, columns and files."""
     if level is None:
@@ -498,6 +517,7 @@ __all__ = [
     "ExperimentConfig",
     "ResolvedAttack",
     "ResolvedConfig",
+    "config_schema",
     "level_text",
     "load_config",
     "resolve_config",

@@ -1,30 +1,73 @@
-"""Figures of a run: ROC curves drawn like the paper's Fig. 8/10, and score histograms.
+"""Figures of a run, ready for a paper: ROC curves drawn like the paper's Fig. 8/10, score
+histograms and the EER against the attack level.
 
-ROC figures plot ``P_fr`` against ``P_fa`` on log axes, one curve per attack level (or
-per scheme setting, as in Fig. 8a): the empirical ROC solid, the Gaussian fit (eq 33,
-corrected) dashed in the same colour.  One figure per mesh × attack × wrong-key kind,
-with the paper's ratio ``D_w`` on the left and the calibrated z-score on the right.
-Empirical points with ``P_fa = 0`` or ``P_fr = 0`` cannot be drawn on log axes; the
-legend gives the empirical EER instead (``0 (n=…)`` for separated samples).
+Every figure is written as PDF (TrueType, "Type 42", fonts: no Type 3 font, which IEEE and most
+publishers refuse) and PNG at 300 dpi by default, or in the formats asked for (``pdf``, ``png``,
+``svg``), with constrained layout and maths labels ($P_{fa}$, $P_{fr}$, $D_w$).
 
-Example: after ``make smoke``, ``redraw("results/smoke")`` draws the figures of that run again
-and returns their paths (``results/smoke/figures/roc-bunny-small-simplify-wrong-original.png``,
+ROC figures plot ``P_fr`` against ``P_fa`` on log axes, one curve per attack level (or per scheme
+setting, as in Fig. 8a): the empirical ROC solid, the Gaussian fit (eq 33, corrected) dashed in
+the same colour.  One figure per mesh × attack × wrong-key kind × score: the paper's ratio ``D_w``
+(``…-ratio``) and the calibrated z-score (``…-z``) in separate files; ``composite=True`` also
+draws both side by side (``roc-<mesh>-<attack>-<kind>``).  Empirical points with ``P_fa = 0`` or
+``P_fr = 0`` cannot be drawn on log axes: a level whose samples are fully separated (no empirical
+error at all) is drawn as an open marker at ``(1/n0, 1/n1)`` with an arrow towards the origin,
+the bound its sample sizes allow, and the legend says so.
+
+Example: after ``make smoke``, ``redraw("results/smoke")`` draws the figures of that run again and
+returns their paths (``results/smoke/figures/roc-bunny-small-simplify-wrong-original-ratio.pdf``,
 ...).
 """
 
 from __future__ import annotations
 
+import contextlib
 import re
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from meshmark import roc
+from meshmark.errors import ConfigError
 
 from .tables import WRONG_KINDS, format_eer, format_gauss
 
 FLOOR = 1e-12  # lower limit of the log axes
+FORMATS = ("pdf", "png")  # written by default
+KNOWN_FORMATS = ("pdf", "png", "svg")
+PNG_DPI = 300
+PANEL_SIZE = (3.5, 3.0)  # inches: one IEEE column
+SCORES = {"ratio": ("raw_score", "$D_w$ (oriented)"), "z": ("zscore", "calibrated $z$-score")}
+STYLE = {
+    "pdf.fonttype": 42,  # TrueType in PDF and PS: Type 3 fonts are refused by IEEE
+    "ps.fonttype": 42,
+    "font.size": 8,
+    "axes.titlesize": 8,
+    "axes.labelsize": 8,
+    "legend.fontsize": 7,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "figure.constrained_layout.use": True,
+    "savefig.dpi": PNG_DPI,
+}
+
+
+def parse_formats(text: str | Sequence[str]) -> tuple[str, ...]:
+    """File formats from ``"pdf,png"`` (or a sequence), each one of :data:`KNOWN_FORMATS`.
+
+    Examples
+    --------
+    >>> parse_formats("pdf, svg")
+    ('pdf', 'svg')
+    """
+    items = text.split(",") if isinstance(text, str) else list(text)
+    formats = tuple(dict.fromkeys(item.strip().lower().lstrip(".") for item in items if item.strip()))
+    unknown = [f for f in formats if f not in KNOWN_FORMATS]
+    if unknown or not formats:
+        raise ConfigError(f"figure formats {text!r}: choose among {', '.join(KNOWN_FORMATS)} (e.g. pdf,png)")
+    return formats
 
 
 def _slug(text: str) -> str:
@@ -40,6 +83,14 @@ def _pyplot():
     return plt
 
 
+@contextlib.contextmanager
+def _style() -> Iterator[None]:
+    import matplotlib
+
+    with matplotlib.rc_context(STYLE):
+        yield
+
+
 def _curve_label(part: pd.DataFrame, settings_vary: bool, levels_vary: bool) -> str:
     first = part.iloc[0]
     bits = []
@@ -50,17 +101,25 @@ def _curve_label(part: pd.DataFrame, settings_vary: bool, levels_vary: bool) -> 
     return ", ".join(bits)
 
 
-def _save(fig, stem: Path, suffixes: tuple[str, ...] = (".png", ".pdf")) -> list[str]:
+def _save(fig, stem: Path, formats: Sequence[str]) -> list[str]:
     paths = []
-    for suffix in suffixes:
-        path = stem.with_suffix(suffix)
-        fig.savefig(path, dpi=110 if suffix == ".png" else None)
+    for fmt in formats:
+        path = stem.with_name(f"{stem.name}.{fmt}")
+        fig.savefig(path, dpi=PNG_DPI if fmt == "png" else None)
         paths.append(str(path))
     return paths
 
 
+def _power_of_ten(value: float, _position: int) -> str:
+    return "$1$" if value >= 1 else f"$10^{{{round(np.log10(value)):d}}}$"
+
+
 def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]) -> bool:
-    drawn = False
+    """One ROC panel; returns whether any curve was drawn."""
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
+
+    drawn = separated_any = False
     p_fa_grid = np.logspace(np.log10(FLOOR), 0, 400)[:-1]
     colours = _pyplot().rcParams["axes.prop_cycle"].by_key()["color"]
     for index, (part, label) in enumerate(zip(groups, labels, strict=True)):
@@ -73,43 +132,53 @@ def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]
         _, p_fa, p_fr = roc.roc_curve(h1, h0)
         eer = roc.empirical_eer(h1, h0)
         gauss = roc.gaussian_eer(h1, h0)
+        text = f"{label}: {format_eer(eer, min(h1.size, h0.size))} / {format_gauss(gauss)}"
         shown = (p_fa > 0) & (p_fr > 0)
-        ax.step(p_fa[shown], p_fr[shown], where="post", color=colour, lw=1.4,
-                label=f"{label}: EER emp {format_eer(eer, min(h1.size, h0.size))}, "
-                f"Gauss {format_gauss(gauss)}")
-        if eer > 0:
-            ax.plot([eer], [eer], "o", color=colour, ms=4)
+        separated = bool(h1.min() > h0.max())
+        if separated:  # no empirical error: the bound the sample sizes allow, pointing to the origin
+            x, y = 1.0 / h0.size, 1.0 / h1.size
+            ax.plot([x], [y], "o", mfc="none", mec=colour, ms=5, label=text + " (separated)")
+            ax.annotate("", xy=(x / 300, y / 300), xytext=(x, y),
+                        arrowprops={"arrowstyle": "->", "color": colour, "lw": 0.8})
+            separated_any = True
+        else:
+            ax.step(p_fa[shown], p_fr[shown], where="post", color=colour, lw=1.2, label=text)
+            if eer > 0:
+                ax.plot([eer], [eer], "o", color=colour, ms=3)
         ax.plot(p_fa_grid, np.clip(roc.gaussian_roc(h1, h0, p_fa_grid), FLOOR / 10, 1), "--",
-                color=colour, lw=1.0)
+                color=colour, lw=0.9)
         drawn = True
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
-
-    plain = FuncFormatter(lambda value, _: f"1e{round(np.log10(value)):d}" if value < 1 else "1")
-
     ax.set_xscale("log")
     ax.set_yscale("log")
     for axis in (ax.xaxis, ax.yaxis):
-        # one labelled tick every 2 decades: mathtext tick labels dominate drawing time
-        axis.set_major_locator(LogLocator(base=100.0, numticks=8))
+        axis.set_major_locator(LogLocator(base=100.0, numticks=8))  # a label every 2 decades
         axis.set_minor_locator(NullLocator())
-        axis.set_major_formatter(plain)  # plain text: mathtext labels are slow to lay out
+        axis.set_major_formatter(FuncFormatter(_power_of_ten))
     ax.set_xlim(FLOOR, 1)
     ax.set_ylim(FLOOR, 1)
     ax.plot([FLOOR, 1], [FLOOR, 1], ":", color="0.6", lw=0.8)
-    ax.set_xlabel("P_fa (false alarm)")
-    ax.set_ylabel("P_fr (false rejection)")
-    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("$P_{fa}$ (false alarm)")
+    ax.set_ylabel("$P_{fr}$ (false rejection)")
+    ax.set_title(title)
     ax.grid(True, which="major", alpha=0.3)
     if drawn:
-        ax.legend(fontsize=6, loc="lower left")
+        handles, _ = ax.get_legend_handles_labels()
+        handles.append(Line2D([], [], color="0.3", lw=0.9, ls="--", label="Gaussian fit (eq 33)"))
+        if separated_any:
+            handles.append(Line2D([], [], color="0.3", marker="o", mfc="none", ls="",
+                                  label="separated: $P_{fa} < 1/n_0$, $P_{fr} < 1/n_1$"))
+        ax.legend(handles=handles, loc="lower left", title="EER empirical / Gaussian",
+                  title_fontsize=7, frameon=True, framealpha=0.85)
     return drawn
 
 
-def draw_roc(trials: pd.DataFrame, out_dir: Path) -> list[str]:
-    """ROC figures (PNG and PDF), one per mesh × attack × wrong-key kind."""
+def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMATS,
+             composite: bool = False) -> list[str]:
+    """ROC figures, one per mesh × attack × wrong-key kind × score (and the composites if asked)."""
     plt = _pyplot()
     paths: list[str] = []
     has_z = bool(np.isfinite(trials["zscore"].to_numpy(dtype=float)).any())
+    scores = [name for name in SCORES if name == "ratio" or has_z]
     for (mesh, attack), block in trials.groupby(["mesh", "attack"], sort=False):
         settings_vary = block["setting"].nunique() > 1
         levels_vary = block["level"].nunique() > 1
@@ -118,30 +187,38 @@ def draw_roc(trials: pd.DataFrame, out_dir: Path) -> list[str]:
         for kind in WRONG_KINDS:
             if not (block["key_kind"] == kind).any():
                 continue
-            panels = [("raw_score", "paper ratio D_w (oriented)")]
-            if has_z:
-                panels.append(("zscore", "calibrated z-score"))
-            fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.6), squeeze=False)
-            for ax, (column, what) in zip(axes[0], panels, strict=True):
-                _roc_panel(ax, grouped, kind, column, f"{mesh}, {attack}: {what}\nH0 = {kind}", labels)
-            fig.suptitle("ROC: empirical (solid), Gaussian fit eq 33 (dashed)", fontsize=9)
-            fig.subplots_adjust(left=0.08, right=0.98, bottom=0.11, top=0.84, wspace=0.25)
-            paths += _save(fig, out_dir / f"roc-{_slug(mesh)}-{_slug(attack)}-{kind}")
-            plt.close(fig)
+            stem = f"roc-{_slug(mesh)}-{_slug(attack)}-{kind}"
+            title = f"{mesh}, {attack}: {{}}\n$H_0$ = {kind}"
+            for name in scores:
+                column, what = SCORES[name]
+                fig, ax = plt.subplots(figsize=(PANEL_SIZE[0], PANEL_SIZE[1] + 0.4))
+                _roc_panel(ax, grouped, kind, column, title.format(what), labels)
+                paths += _save(fig, out_dir / f"{stem}-{name}", formats)
+                plt.close(fig)
+            if composite and len(scores) > 1:
+                fig, axes = plt.subplots(1, len(scores), figsize=(2 * PANEL_SIZE[0], PANEL_SIZE[1] + 0.4))
+                for ax, name in zip(axes, scores, strict=True):
+                    column, what = SCORES[name]
+                    _roc_panel(ax, grouped, kind, column, title.format(what), labels)
+                paths += _save(fig, out_dir / stem, formats)
+                plt.close(fig)
     return paths
 
 
-def draw_histograms(trials: pd.DataFrame, out_dir: Path) -> list[str]:
+def draw_histograms(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMATS) -> list[str]:
     """Histograms of the paper's ratio per key kind, one panel per setting × level."""
+    from matplotlib.ticker import MaxNLocator
+
     plt = _pyplot()
     paths: list[str] = []
     colours = {"correct": "tab:green", "wrong-marked": "tab:orange", "wrong-original": "tab:blue"}
     for (mesh, attack), block in trials.groupby(["mesh", "attack"], sort=False):
+        settings_vary = block["setting"].nunique() > 1
         parts = [part for _, part in block.groupby(["setting_index", "level_index"], sort=True)]
         n = len(parts)
         cols = min(n, 3)
         rows = int(np.ceil(n / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(4.0 * cols, 3.0 * rows), squeeze=False)
+        fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols + 0.4, 2.3 * rows + 0.4), squeeze=False)
         for ax in axes.ravel()[n:]:
             ax.set_visible(False)
         for ax, part in zip(axes.ravel(), parts, strict=False):
@@ -157,25 +234,31 @@ def draw_histograms(trials: pd.DataFrame, out_dir: Path) -> list[str]:
                     ax.hist(x, bins=bins, alpha=0.55, color=colour, histtype="stepfilled",
                             label=f"{kind} ({x.size})")
             first = part.iloc[0]
-            ax.set_title(f"{first['setting']}\n{attack} {first['level']}", fontsize=8)
-            ax.set_xlabel("D_w (paper ratio)", fontsize=8)
-            ax.tick_params(labelsize=7)
-            ax.legend(fontsize=6)
-        fig.suptitle(f"{mesh}: detection ratio per key kind", fontsize=9)
-        fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.88, hspace=0.6, wspace=0.25)
-        paths += _save(fig, out_dir / f"hist-{_slug(mesh)}-{_slug(attack)}", (".png",))
+            ax.set_title(f"{first['setting']}\n{attack} {first['level']}" if settings_vary
+                         else f"{attack} {first['level']}")
+            ax.set_xlabel("$D_w$ (paper ratio)")
+            ax.set_ylabel("trials")
+            ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.legend()
+        # constrained layout keeps the title above the panels' own titles
+        setting = "" if settings_vary else f", {block['setting'].iloc[0]}"
+        fig.suptitle(f"{mesh}{setting}: detection ratio per key kind")
+        paths += _save(fig, out_dir / f"hist-{_slug(mesh)}-{_slug(attack)}", formats)
         plt.close(fig)
     return paths
 
 
-def draw_eer_by_level(table: pd.DataFrame, out_dir: Path) -> list[str]:
+def draw_eer_by_level(table: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMATS) -> list[str]:
     """EER against attack level, one curve per scheme setting, one panel per attack.
 
-    ``table`` is :func:`experiments.tables.summarise`'s output.  The curve is the median
-    over meshes of the Gaussian EER of ``D_w`` against wrong keys on the attacked original
-    (solid) and on the mesh marked with another key (dashed); values below the axis floor
-    are drawn on it.  Written only when the run has more than one setting.
+    ``table`` is :func:`experiments.tables.summarise`'s output.  The curve is the median over
+    meshes of the Gaussian EER of ``D_w`` against wrong keys on the attacked original (solid) and
+    on the mesh marked with another key (dashed).  A value below the axis floor (``1e-12``) is
+    not drawn as if measured there: it is an open downward triangle on the floor, a bound, and
+    the legend says so.  Written only when the run has more than one setting.
     """
+    from matplotlib.lines import Line2D
+
     from .tables import compare_settings
 
     if table["setting"].nunique() < 2:
@@ -186,35 +269,47 @@ def draw_eer_by_level(table: pd.DataFrame, out_dir: Path) -> list[str]:
     attacks = list(dict.fromkeys(eer["attack"]))
     cols = min(len(attacks), 3)
     rows = int(np.ceil(len(attacks) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.3 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.9 * cols + 0.3, 2.5 * rows + 0.9), squeeze=False)
     for ax in axes.ravel()[len(attacks):]:
         ax.set_visible(False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    floored_any = False
     for ax, attack in zip(axes.ravel(), attacks, strict=False):
         part = eer[eer["attack"] == attack]
         x = np.arange(len(part))
         for i, setting in enumerate(settings):
             colour = colours[i % len(colours)]
             for short, style in (("wo", "-"), ("wm", "--")):
-                y = np.clip(part[f"{setting} {short}"].to_numpy(dtype=float), FLOOR, 1.0)
-                ax.plot(x, y, style, marker="o", markersize=3, color=colour,
-                        label=setting if short == "wo" else None)
+                values = part[f"{setting} {short}"].to_numpy(dtype=float)
+                below = np.isfinite(values) & (values < FLOOR)
+                y = np.clip(values, FLOOR, 1.0)
+                ax.plot(x, y, style, color=colour, lw=1.0)
+                ax.plot(x[~below], y[~below], "o", ms=3, color=colour)
+                if below.any():
+                    ax.plot(x[below], y[below], "v", ms=5, mfc="none", mec=colour)
+                    floored_any = True
         ax.set_yscale("log")
-        ax.set_ylim(FLOOR / 2, 1.0)
-        ax.set_xticks(x, [str(level) for level in part["level"]], fontsize=7)
-        ax.set_title(attack, fontsize=9)
-        ax.set_ylabel("Gaussian EER (D_w)", fontsize=8)
+        ax.set_ylim(FLOOR / 5, 1.0)
+        ax.set_xticks(x, [str(level) for level in part["level"]])
+        ax.set_title(attack)
+        ax.set_xlabel("attack level")
+        ax.set_ylabel("Gaussian EER ($D_w$)")
         ax.grid(True, which="major", alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="lower right")
-    fig.suptitle("EER against attack level (median over meshes; solid: wrong-original, "
-                 "dashed: wrong-marked)", fontsize=9)
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.06, top=0.92, hspace=0.45, wspace=0.3)
-    paths = _save(fig, out_dir / "eer-by-level")
+    handles = [Line2D([], [], color=colours[i % len(colours)], lw=1.0, label=s) for i, s in enumerate(settings)]
+    handles += [Line2D([], [], color="0.3", lw=1.0, ls="-", label="$H_0$ wrong-original"),
+                Line2D([], [], color="0.3", lw=1.0, ls="--", label="$H_0$ wrong-marked")]
+    if floored_any:
+        handles.append(Line2D([], [], color="0.3", marker="v", mfc="none", ls="",
+                              label=f"below {FLOOR:.0e}: drawn at the floor, a bound"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)))
+    fig.suptitle("EER against attack level (median over meshes)")
+    paths = _save(fig, out_dir / "eer-by-level", formats)
     plt.close(fig)
     return paths
 
 
-def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame | None = None) -> list[str]:
+def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame | None = None, *,
+             formats: Sequence[str] = FORMATS, composite: bool = False) -> list[str]:
     """All figures of a trial table into ``figures_dir``; returns the written paths.
 
     ``table`` is the run's :func:`~experiments.tables.summarise` output, computed here if
@@ -222,27 +317,29 @@ def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame 
     """
     from .tables import summarise
 
+    formats = parse_formats(formats)
     figures_dir = Path(figures_dir)
     figures_dir.mkdir(parents=True, exist_ok=True)
-    paths = draw_roc(trials, figures_dir) + draw_histograms(trials, figures_dir)
-    if trials["setting"].nunique() > 1:
-        paths += draw_eer_by_level(summarise(trials) if table is None else table, figures_dir)
+    with _style():
+        paths = draw_roc(trials, figures_dir, formats, composite)
+        paths += draw_histograms(trials, figures_dir, formats)
+        if trials["setting"].nunique() > 1:
+            paths += draw_eer_by_level(summarise(trials) if table is None else table, figures_dir, formats)
     return paths
 
 
-def redraw(results_dir: str | Path) -> list[str]:
+def redraw(results_dir: str | Path, *, formats: Sequence[str] = FORMATS, composite: bool = False) -> list[str]:
     """Redraw the figures of a finished run from its ``trials.parquet``.
 
     Raises
     ------
     ConfigError
-        If ``results_dir`` holds no ``trials.parquet``.
+        If ``results_dir`` holds no ``trials.parquet``, or a format is unknown.
     """
-    from meshmark.errors import ConfigError
-
+    formats = parse_formats(formats)
     results_dir = Path(results_dir)
     path = results_dir / "trials.parquet"
     if not path.is_file():
         raise ConfigError(f"{results_dir}: no trials.parquet here; run the experiment first")
     trials = pd.read_parquet(path)
-    return draw_all(trials, results_dir / "figures")
+    return draw_all(trials, results_dir / "figures", formats=formats, composite=composite)

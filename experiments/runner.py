@@ -22,8 +22,8 @@ trial table is identical to that of an uninterrupted run.  Every trial is comput
 its own seeds, so the rows do not depend on the executor or the number of workers.
 
 Outputs in ``results/<name>/``: ``trials.parquet`` and ``trials.csv`` (one row per
-trial), ``table.csv`` and ``table.md`` (EER per mesh × setting × attack × level),
-``figures/`` (ROC curves and histograms, PNG and PDF) and ``run.json`` (config,
+trial), ``table.csv``, ``table.md`` and ``table.tex`` (EER and P_fr per mesh × setting × attack ×
+level), ``figures/`` (ROC curves and histograms, PDF and PNG) and ``run.json`` (config,
 versions, seeds, timings, machine).
 
 Example
@@ -61,7 +61,7 @@ from .executors import EXECUTOR_KINDS, run_tasks
 from .trials import KINDS, TIME_COLUMNS, run_task
 
 #: bump when a change in this harness changes the rows of a task (invalidates old shards)
-HARNESS_VERSION = 2  # 2: rows carry ``bit_error_rate``
+HARNESS_VERSION = 3  # 2: rows carry ``bit_error_rate``; 3: ``detected`` and ``p_fa``
 #: attacked meshes per task when ``keys.per_task`` is not given
 WORK_PER_TASK = 120
 LOCK_NAME = ".lock"
@@ -178,6 +178,7 @@ def plan_tasks(resolved: ResolvedConfig) -> list[dict]:
         "n_correct": keys.correct,
         "n_wrong": keys.wrong,
         "n_reference": config.detector.n_reference,
+        "p_fa": config.detector.p_fa,
         "plugins": list(config.plugins),
     }
     n_levels = sum(len(a["levels"]) for a in attacks)
@@ -422,6 +423,8 @@ def run(
         markdown = tables.to_markdown(table, title=f"{config.name}: EER per attack level",
                                       paper=config.paper)
         _write_text_atomic(markdown, out / "table.md")
+        _write_text_atomic(tables.to_latex(table, title=f"{config.name}: EER per attack level"),
+                           out / "table.tex")
         if table["setting"].nunique() > 1:
             _write_text_atomic(tables.compare_markdown(table, title=f"{config.name}: schemes compared"),
                                out / "compare.md")
@@ -449,6 +452,7 @@ def run(
                 "trials_csv": str(out / "trials.csv"),
                 "table": str(out / "table.csv"),
                 "table_md": str(out / "table.md"),
+                "table_tex": str(out / "table.tex"),
                 "figures": drawn,
                 "run": str(out / "run.json"),
             },

@@ -9,7 +9,10 @@ oriented; ``z``: the calibrated z-score), the table gives
 * ``eer_emp_*_lo`` / ``_hi``: its exact (Clopper–Pearson) 95 % interval,
 * ``eer_gauss_*``: the Gaussian-fit EER of eq 33 (corrected orientation),
 
-never one in the other's column.  ``ber_mean_c`` / ``_wm`` / ``_wo``: the mean bit error rate of
+never one in the other's column.  ``pfr`` is the share of correct keys not detected at the run's
+``p_fa`` (column ``detected`` of the trials: ``z > Φ⁻¹(1 − p_fa)``, missed keys included), with its
+exact interval ``pfr_lo`` / ``pfr_hi``; ``pfa_emp_*`` the share of wrong keys detected there.
+``ber_mean_c`` / ``_wm`` / ``_wo``: the mean bit error rate of
 the correct and wrong keys, for schemes whose watermark is a string of bits (NaN otherwise).
 SNR is eq 30 as written (``snr_db``) and, clearly
 labelled, twice that (``snr_db_x2_paper_scale``: the paper's figures look like
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -66,6 +70,26 @@ def _eer_columns(h1: np.ndarray, h0: np.ndarray, prefix: str, missed: int = 0) -
     out[f"eer_emp_{prefix}_lo"], out[f"eer_emp_{prefix}_hi"] = roc.eer_confidence_interval(full, h0)
     out[f"eer_gauss_{prefix}"] = roc.gaussian_eer(h1, h0, missed=missed)
     out[f"auc_{prefix}"] = roc.auc(full, h0)
+    return out
+
+
+def _decision_columns(group: pd.DataFrame, by_kind: dict, empty: pd.DataFrame) -> dict[str, Any]:
+    """P_fr at the run's p_fa (with its exact interval) and the wrong keys' empirical P_fa there;
+    NaN for trials written before the harness recorded its decisions."""
+    out: dict[str, Any] = {"p_fa": math.nan, "pfr": math.nan, "pfr_lo": math.nan, "pfr_hi": math.nan,
+                           **{f"pfa_emp_{short}": math.nan for short in WRONG_KINDS.values()}}
+    if "detected" not in group or "p_fa" not in group:
+        return out
+    out["p_fa"] = float(group["p_fa"].iloc[0])
+    decided = by_kind.get("correct", empty)["detected"].to_numpy(dtype=bool)
+    if decided.size:
+        misses = int((~decided).sum())  # a key that could not be scored is not detected
+        out["pfr"] = misses / decided.size
+        out["pfr_lo"], out["pfr_hi"] = roc.clopper_pearson(misses, decided.size)
+    for kind, short in WRONG_KINDS.items():
+        wrong = by_kind.get(kind, empty)["detected"].to_numpy(dtype=bool)
+        if wrong.size:
+            out[f"pfa_emp_{short}"] = float(wrong.mean())
     return out
 
 
@@ -115,6 +139,7 @@ def summarise(trials: pd.DataFrame, paper: str | None = None) -> pd.DataFrame:
             row[f"ratio_std_{short}"] = _std(part["ratio"])
             # schemes that carry bits (cho-*): the mean bit error rate; NaN for zero-bit schemes
             row[f"ber_mean_{short}"] = _mean(part["bit_error_rate"]) if "bit_error_rate" in part else math.nan
+        row.update(_decision_columns(group, by_kind, empty))
         row["snr_db"] = _mean(correct["snr_db"])  # eq 30 as written
         row["snr_db_x2_paper_scale"] = 2.0 * row["snr_db"]
         row["centred_snr_db"] = _mean(correct["centred_snr_db"])
@@ -153,6 +178,18 @@ def format_gauss(value: float) -> str:
     return f"{value:.2g}" if value < 0.01 else f"{value:.3f}"
 
 
+def format_rate(value: float) -> str:
+    """A rate such as P_fr: exactly 0 and 1 as such, else three significant digits."""
+    if value is None or not np.isfinite(value):
+        return "—"
+    return f"{value:g}" if value in (0.0, 1.0) else f"{value:.3g}"
+
+
+def _p_fa_text(table: pd.DataFrame) -> str:
+    values = _finite(table["p_fa"]) if "p_fa" in table else np.zeros(0)
+    return f"{values[0]:g}" if values.size else "—"
+
+
 def _ci(lo: float, hi: float) -> str:
     if not (np.isfinite(lo) and np.isfinite(hi)):
         return "—"
@@ -171,8 +208,10 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
     lines.append(
         "Empirical EER: on the empirical ROC (resolves ~1/n; `0 (n=N)` = the samples are "
         "separated). Gaussian EER: eq 33 fit, Φ(−(μ1−μ0)/(σ0+σ1)). CI: exact 95 % "
-        "(Clopper–Pearson) of the empirical EER. SNR: eq 30 as written; `×2` is twice eq 30, "
-        "the scale the paper's figures appear to use."
+        "(Clopper–Pearson) of the empirical EER. P_fr: the share of correct keys not detected by "
+        "z > Φ⁻¹(1 − p_fa) (keys that could not be scored count as missed), with its exact 95 % CI; "
+        "P_fa emp: the share of wrong keys detected there. SNR: eq 30 as written; `×2` is twice "
+        "eq 30, the scale the paper's figures appear to use."
     )
     if paper:
         lines += ["", f"Paper: {PAPER_TABLES.get(paper, paper)} (another mesh; wrong-key kind not stated)."]
@@ -197,8 +236,11 @@ def _kind_table(table: pd.DataFrame, kind: str, short: str, settings_vary: bool,
         else "wrong keys on the attacked original (unmarked) mesh"
     )
     lines = ["", f"### H0 = {kind}: {what}", ""]
+    with_decision = "pfr" in table and bool(np.isfinite(table["pfr"]).any())
+    p_fa = _p_fa_text(table)
     header = [*(["setting"] if settings_vary else []), "attack", "level", "n H1/H0 (missed: not scored)",
-              "EER emp (D_w) [95% CI]", "EER Gauss (D_w)", "EER emp (z)", "EER Gauss (z)",
+              "EER emp (D_w)", "95% CI", "EER Gauss (D_w)", "EER emp (z)", "EER Gauss (z)",
+              *([f"P_fr at p_fa={p_fa}", "95% CI", "P_fa emp"] if with_decision else []),
               "D_w H1 / H0", *(["BER H1 / H0"] if with_bits else []), "SNR eq30 dB", "SNR ×2 dB",
               "vertices"]
     if paper:
@@ -212,11 +254,13 @@ def _kind_table(table: pd.DataFrame, kind: str, short: str, settings_vary: bool,
         counts = f"{n1}+{missed} missed/{n0}" if missed else f"{n1}/{n0}"
         cells = [*([str(row["setting"])] if settings_vary else []),
                  str(row["attack"]), str(row["level"]), counts,
-                 f"{format_eer(row[f'eer_emp_ratio_{short}'], n)} "
-                 f"{_ci(row[f'eer_emp_ratio_{short}_lo'], row[f'eer_emp_ratio_{short}_hi'])}",
+                 format_eer(row[f"eer_emp_ratio_{short}"], n),
+                 _ci(row[f"eer_emp_ratio_{short}_lo"], row[f"eer_emp_ratio_{short}_hi"]),
                  format_gauss(row[f"eer_gauss_ratio_{short}"]),
                  format_eer(row[f"eer_emp_z_{short}"], n),
                  format_gauss(row[f"eer_gauss_z_{short}"]),
+                 *([format_rate(row["pfr"]), _ci(row["pfr_lo"], row["pfr_hi"]),
+                    format_rate(row[f"pfa_emp_{short}"])] if with_decision else []),
                  f"{_num(row['ratio_mean_c'], 3)} / {_num(row[f'ratio_mean_{short}'], 3)}",
                  *([f"{_num(row['ber_mean_c'], 3)} / {_num(row[f'ber_mean_{short}'], 3)}"]
                    if with_bits else []),
@@ -227,6 +271,109 @@ def _kind_table(table: pd.DataFrame, kind: str, short: str, settings_vary: bool,
                       _num(row.get("paper_snr_db", math.nan), 2)]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
+
+
+# ---- LaTeX ----------------------------------------------------------------------------------------
+_TEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+                "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
+_SCIENTIFIC = re.compile(r"(\d+(?:\.\d+)?)e([+-]?)0*(\d+)")
+
+
+def tex_escape(text: object) -> str:
+    r"""Text for a LaTeX table cell, its special characters escaped.
+
+    Examples
+    --------
+    >>> print(tex_escape("spoa t_deg=1.4 & 50%"))
+    spoa t\_deg=1.4 \& 50\%
+    """
+    return "".join(_TEX_SPECIAL.get(c, c) for c in str(text))
+
+
+def tex_number(text: str) -> str:
+    r"""A number as :func:`format_eer` / :func:`format_gauss` write it, in LaTeX maths.
+
+    Examples
+    --------
+    >>> print(tex_number("3.2e-09"), tex_number("<1e-300"), tex_number("0 (n=6)"), tex_number("—"))
+    $3.2\times10^{-9}$ $<10^{-300}$ 0 ($n=6$) --
+    """
+    if text == "—":
+        return "--"
+    match = re.fullmatch(r"0 \(n=(\d+)\)", text)
+    if match:
+        return f"0 ($n={match.group(1)}$)"
+
+    def power(m: re.Match) -> str:
+        mantissa, sign, exponent = m.group(1), "-" if m.group(2) == "-" else "", m.group(3)
+        scale = f"10^{{{sign}{exponent}}}"
+        return scale if mantissa == "1" else f"{mantissa}\\times{scale}"
+
+    converted = _SCIENTIFIC.sub(power, text)
+    if converted == text and not text.startswith("<"):
+        return text
+    return f"${converted}$"
+
+
+def _tex_ci(lo: float, hi: float) -> str:
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return "--"
+    return f"[{tex_number(f'{lo:.2g}')}, {tex_number(f'{hi:.2g}')}]"
+
+
+def to_latex(table: pd.DataFrame, *, title: str = "") -> str:
+    r"""LaTeX (booktabs) of the EER table: per mesh, one ``table`` per wrong-key kind.
+
+    Values and their intervals stand in separate columns; ``\usepackage{booktabs}`` is all the
+    preamble needs.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> row = {"mesh": "bunny", "setting": "spoa", "attack": "simplify", "level": "0.1",
+    ...        "vertices_original_mean": 3485.0, "n_correct": 20, "n_missed": 0, "n_wm": 20, "n_wo": 20,
+    ...        "snr_db": 60.4, "p_fa": 1e-6, "pfr": 0.05, "pfr_lo": 0.001, "pfr_hi": 0.25}
+    >>> for short in ("wm", "wo"):
+    ...     row.update({f"eer_emp_ratio_{short}": 0.0, f"eer_emp_ratio_{short}_lo": 0.0,
+    ...                 f"eer_emp_ratio_{short}_hi": 0.09, f"eer_gauss_ratio_{short}": 3.2e-9,
+    ...                 f"eer_gauss_z_{short}": 1e-8})
+    >>> tex = to_latex(pd.DataFrame([row]))
+    >>> print(tex.splitlines()[11])
+    simplify & 0.1 & 0 ($n=20$) & [0, 0.09] & $3.2\times10^{-9}$ & $10^{-8}$ & 0.05 & [0.001, 0.25] & 60.4 \\
+    """
+    lines = [f"% {tex_escape(title or 'EER table')}: written by meshmark; needs \\usepackage{{booktabs}}",
+             "% EER emp: on the empirical ROC, 95 % CI exact (Clopper-Pearson); EER Gauss: eq 33 fit;",
+             "% P_fr: correct keys not detected at the run's p_fa (z > Phi^-1(1 - p_fa)), 95 % CI exact."]
+    settings_vary = table["setting"].nunique() > 1 if len(table) else False
+    p_fa = _p_fa_text(table)
+    p_fa_tex = tex_number(p_fa) if p_fa != "—" else "--"
+    for mesh in dict.fromkeys(table["mesh"]) if len(table) else []:
+        rows = table[table["mesh"] == mesh]
+        vertices = _num(rows["vertices_original_mean"].iloc[0], 0)
+        for kind, short in WRONG_KINDS.items():
+            what = ("wrong keys on the attacked mesh marked with another key" if kind == "wrong-marked"
+                    else "wrong keys on the attacked original")
+            head = [*(["setting"] if settings_vary else []), "attack", "level", r"EER$_\mathrm{emp}$ ($D_w$)",
+                    r"95\,\% CI", r"EER$_\mathrm{Gauss}$ ($D_w$)", r"EER$_\mathrm{Gauss}$ ($z$)",
+                    f"$P_{{fr}}$ at $p_{{fa}}={p_fa_tex.strip('$')}$", r"95\,\% CI", "SNR (dB)"]
+            lines += ["", r"\begin{table}[t]", r"\centering",
+                      f"\\caption{{{tex_escape(mesh)} ({vertices} vertices): $H_0$ = {what}}}",
+                      r"\begin{tabular}{" + "l" * (3 if settings_vary else 2) + "r" * 7 + "}",
+                      r"\toprule", " & ".join(head) + r" \\", r"\midrule"]
+            for _, row in rows.iterrows():
+                n = min(int(row["n_correct"]) + int(row.get("n_missed", 0) or 0), int(row[f"n_{short}"]))
+                cells = [*([tex_escape(row["setting"])] if settings_vary else []),
+                         tex_escape(row["attack"]), tex_escape(row["level"]),
+                         tex_number(format_eer(row[f"eer_emp_ratio_{short}"], n)),
+                         _tex_ci(row[f"eer_emp_ratio_{short}_lo"], row[f"eer_emp_ratio_{short}_hi"]),
+                         tex_number(format_gauss(row[f"eer_gauss_ratio_{short}"])),
+                         tex_number(format_gauss(row[f"eer_gauss_z_{short}"])),
+                         tex_number(format_rate(row.get("pfr", math.nan))),
+                         _tex_ci(row.get("pfr_lo", math.nan), row.get("pfr_hi", math.nan)),
+                         _num(row["snr_db"])]
+                lines.append(" & ".join(cells) + r" \\")
+            lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
 
 
 # ---- several scheme settings side by side -------------------------------------------------------

@@ -35,6 +35,7 @@ import numpy as np
 from meshmark.errors import MeshmarkError
 from meshmark.keys import derive_seed, key_fingerprint
 from meshmark.mesh import Mesh
+from meshmark.schemes.base import DEFAULT_P_FA
 
 from .config import import_plugins
 from .serialise import jsonable
@@ -119,9 +120,10 @@ def fact_columns(facts: dict, mesh: Mesh) -> dict[str, Any]:
 
 # ---- scoring ---------------------------------------------------------------------------------
 def score_keys(
-    scheme, mesh: Mesh, keys: Sequence[str], n_reference: int, prepared: Any = None
+    scheme, mesh: Mesh, keys: Sequence[str], n_reference: int, prepared: Any = None,
+    p_fa: float = DEFAULT_P_FA,
 ) -> tuple[list[dict], dict]:
-    """Ratio, oriented raw score, z-score and p-value of every key on one suspect mesh.
+    """Ratio, oriented raw score, z-score, p-value and decision of every key on one suspect mesh.
 
     All keys and the ``n_reference`` reference keys are scored in one call of
     :meth:`Scheme.detect_many`: each key's result is what :meth:`Scheme.detect` gives it.
@@ -130,7 +132,8 @@ def score_keys(
     Returns
     -------
     (list of dict, dict)
-        One dict per key (``ratio``, ``raw_score``, ``zscore``, ``p_value``,
+        One dict per key (``ratio``, ``raw_score``, ``zscore``, ``p_value``, ``detected``: the
+        decision of :func:`meshmark.detect` at ``p_fa``, False without a z-score,
         ``orientation``, ``detect_error``, ``bit_error_rate``: NaN for a zero-bit scheme) and
         facts about the null (``null_mean``, ``null_std``, ``n_reference``).
     """
@@ -142,7 +145,8 @@ def score_keys(
     error = ""
     if n_reference > 0:
         try:
-            results = scheme.detect_many(mesh, list(keys), n_reference=n_reference, prepared=prepared)
+            results = scheme.detect_many(mesh, list(keys), n_reference=n_reference, prepared=prepared,
+                                         p_fa=p_fa)
         except MeshmarkError as exc:
             error = str(exc)
         else:
@@ -157,6 +161,8 @@ def score_keys(
                     "raw_score": r.raw_score,
                     "zscore": r.score,
                     "p_value": r.p_value,
+                    "detected": r.detected,
+                    "p_fa": float(p_fa),
                     "orientation": r.orientation,
                     "detect_error": "",
                     "bit_error_rate": ber,
@@ -171,6 +177,8 @@ def score_keys(
             "raw_score": float(sign * ratio),
             "zscore": math.nan,
             "p_value": math.nan,
+            "detected": False,  # no z-score, no decision: a correct key counts as missed
+            "p_fa": float(p_fa),
             "orientation": "+z" if orient == 0 else "-z",
             "detect_error": error,
             "bit_error_rate": ber,
@@ -209,7 +217,7 @@ def _readers(task: dict, scheme) -> list[tuple[dict, Any]]:
 
 
 def _score_readers(
-    readers: list[tuple[dict, Any]], mesh: Mesh, keys: Sequence[str], n_reference: int
+    readers: list[tuple[dict, Any]], mesh: Mesh, keys: Sequence[str], n_reference: int, p_fa: float
 ) -> list[tuple[dict, list, float]]:
     """Every reader's scores of ``keys`` on ``mesh``, prepared once (readings differ only in
     what detection reads); with each reader's detection time, the preparation included."""
@@ -219,9 +227,13 @@ def _score_readers(
     out = []
     for base, scheme in readers:
         start = time.perf_counter()
-        scores, _ = score_keys(scheme, mesh, keys, n_reference, prepared=prepared)
+        scores, _ = score_keys(scheme, mesh, keys, n_reference, prepared=prepared, p_fa=p_fa)
         out.append((base, scores, t_prepare + time.perf_counter() - start))
     return out
+
+
+def _p_fa(task: dict) -> float:
+    return float(task.get("p_fa", DEFAULT_P_FA))
 
 
 def _scheme_params_json(scheme) -> str:
@@ -312,7 +324,7 @@ def run_correct_task(task: dict) -> list[dict]:
                 entries += [("wrong-marked", j, wrong_key(seed, j), {}) for j in paired]
                 facts_row = fact_columns(facts, attacked)
                 for base, scores, t_detect in _score_readers(readers, attacked, [e[2] for e in entries],
-                                                             task["n_reference"]):
+                                                             task["n_reference"], _p_fa(task)):
                     shares = {
                         "embed": t_embed / (n_levels * rows_per_mesh),
                         "attack": t_attack / rows_per_mesh,
@@ -347,7 +359,7 @@ def run_original_task(task: dict) -> list[dict]:
         entries = [("wrong-original", j, key, {}) for j, key in group]
         facts_row = fact_columns(facts, attacked)
         for base, scores, t_detect in _score_readers(readers, attacked, [key for _, key in group],
-                                                     task["n_reference"]):
+                                                     task["n_reference"], _p_fa(task)):
             shares = {"embed": 0.0, "attack": t_attack / len(group), "detect": t_detect / len(group)}
             rows += _trial_rows(
                 base, attack, level_index, level, label, attack_seed,

@@ -42,6 +42,7 @@ EXTRAS = {
     "pandas": "experiments", "pyarrow": "experiments", "matplotlib": "experiments",
     "yaml": "experiments", "pydantic": "experiments", "tqdm": "experiments",
     "numba": "fast", "dask": "dask", "distributed": "dask",
+    "pygltflib": "gltf", "trimesh": "trimesh",
 }
 
 

@@ -52,6 +52,7 @@ True
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
@@ -62,6 +63,7 @@ from .errors import ConfigError
 
 __all__ = [
     "auc",
+    "clopper_pearson",
     "eer_confidence_interval",
     "empirical_eer",
     "gaussian_eer",
@@ -217,13 +219,7 @@ def eer_confidence_interval(
     if method == "binomial":
         _, nearest, _, p_fa, p_fr = _eer_crossing(s1, s0)
         errors = int(round(p_fa[nearest] * s0.size)) + int(round(p_fr[nearest] * s1.size))
-        trials = s0.size + s1.size
-        low, high = 0.0, 1.0
-        if errors > 0:
-            low = float(stats.beta.ppf(alpha / 2, errors, trials - errors + 1))
-        if errors < trials:
-            high = float(stats.beta.ppf(1 - alpha / 2, errors + 1, trials - errors))
-        return low, high
+        return clopper_pearson(errors, s0.size + s1.size, level)
     if method == "bootstrap":
         if not (isinstance(n_bootstrap, int) and n_bootstrap >= 100):
             raise ConfigError(f"n_bootstrap must be an int of at least 100, got {n_bootstrap!r}")
@@ -234,6 +230,29 @@ def eer_confidence_interval(
         low, high = np.quantile(eers, [alpha / 2, 1 - alpha / 2])
         return float(low), float(high)
     raise ConfigError(f"unknown EER interval method {method!r}; choose 'binomial' or 'bootstrap'")
+
+
+def clopper_pearson(errors: int, trials: int, level: float = 0.95) -> tuple[float, float]:
+    """Exact (Clopper–Pearson) interval of a rate of ``errors`` out of ``trials``.
+
+    With no errors the low end is 0 and the high end still bounds the rate,
+    ``1 − ((1 − level)/2)^(1/trials)``; with no trials the interval is ``(nan, nan)``.
+
+    Examples
+    --------
+    >>> low, high = clopper_pearson(0, 20)
+    >>> low, round(high, 3)
+    (0.0, 0.168)
+    """
+    if trials <= 0:
+        return math.nan, math.nan
+    alpha = 1.0 - float(level)
+    low, high = 0.0, 1.0
+    if errors > 0:
+        low = float(stats.beta.ppf(alpha / 2, errors, trials - errors + 1))
+    if errors < trials:
+        high = float(stats.beta.ppf(1 - alpha / 2, errors + 1, trials - errors))
+    return low, high
 
 
 def auc(h1, h0) -> float:

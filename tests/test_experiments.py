@@ -249,8 +249,8 @@ def test_run_writes_every_output_with_the_protocol_row_counts(tmp_path):
     assert run_info["config"]["keys"]["seed"] == 3 and "numpy" in run_info["versions"]
     assert run_info["machine"]["cpu_count"] >= 1 and run_info["timing"]["wall"] > 0
     figures = summary["files"]["figures"]
-    assert any(f.endswith("wrong-marked.pdf") for f in figures)
-    assert any(f.endswith("wrong-original.png") for f in figures)
+    assert any(f.endswith("wrong-marked-ratio.pdf") for f in figures)
+    assert any(f.endswith("wrong-original-z.png") for f in figures)
     assert all(Path(f).is_file() for f in figures)
     redrawn = redraw(out)
     assert sorted(redrawn) == sorted(figures)
