@@ -3,8 +3,10 @@
 fast-simplification is not thread-safe, so parallel work always runs in *processes*
 (one thread each): ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn`` start
 method, or dask ``distributed`` workers.  A dask cluster started here has one thread
-per worker; an external cluster (``address``) should be started with
-``--nthreads 1`` for the same reason.
+per worker; an external cluster (``address``) must be started with ``--nthreads 1`` for the
+same reason, and with the same package versions as the client: both are checked before any
+task is sent (:func:`check_cluster`).  Mesh files go to dask workers by content, a failed dask
+task is retried once, and the dashboard's address is printed.
 
 Every executor yields ``(task, result)`` pairs as tasks finish, so the runner can
 write each shard as soon as it is done.
@@ -98,24 +100,106 @@ def _local_pool(function: Callable, tasks: Sequence[Any], workers: int, context)
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+#: packages whose versions must match between the client and every dask worker (the rows depend
+#: on them); python, dask and distributed are compared too
+CHECKED_PACKAGES = ("meshmark", "numpy", "scipy", "fast_simplification", "pymeshlab", "numba", "cloudpickle")
+_LOCAL_COPIES: dict[str, str] = {}  # on a worker: sha256 of a shipped file -> its local copy
+
+
+def _client_versions(client) -> dict[str, dict[str, str | None]]:
+    """The versions dask reports, client and workers alike (a separate function: tests replace it)."""
+    return client.get_versions(packages=list(CHECKED_PACKAGES))
+
+
+def check_cluster(client, log: Callable[[str], None] | None = print) -> int:
+    """Refuse a dask cluster meshmark cannot trust; return its number of workers.
+
+    Every worker must run one thread (fast-simplification is not thread-safe) and the same
+    versions of python, dask, distributed and :data:`CHECKED_PACKAGES` as this client.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the first worker at fault and what to do.
+    """
+    workers = client.scheduler_info(n_workers=-1).get("workers", {})
+    if not workers:
+        client.wait_for_workers(1, timeout=60)
+        workers = client.scheduler_info(n_workers=-1).get("workers", {})
+    for address, worker in sorted(workers.items()):
+        threads = int(worker.get("nthreads", 1))
+        if threads != 1:
+            raise ConfigError(
+                f"dask worker {address} runs {threads} threads; meshmark needs one thread per worker "
+                "(fast-simplification is not thread-safe): start the workers with --nthreads 1"
+            )
+    versions = _client_versions(client)
+    mine = {**versions["client"]["packages"]}
+    for address, info in sorted(versions["workers"].items()):
+        theirs = info.get("packages", {}) if isinstance(info, dict) else {}
+        for package, version in mine.items():
+            if package in theirs and theirs[package] != version:
+                raise ConfigError(
+                    f"dask worker {address} has {package} {theirs[package]}, this client {version}; "
+                    "install the same versions on every worker (the rows depend on them)"
+                )
+    if log is not None:
+        log(f"dask: {len(workers)} workers, one thread each; dashboard: {client.dashboard_link or 'none'}")
+    return len(workers)
+
+
+def _run_shipping_files(function: Callable, task: Any, files: dict[str, bytes]) -> Any:
+    """On a worker: replace every top-level value of ``task`` that names a shipped file by a local
+    copy of its content (written once per worker process), then run ``function``."""
+    import hashlib
+    import tempfile
+    from pathlib import Path
+
+    local: dict[str, str] = {}
+    for path, content in files.items():
+        digest = hashlib.sha256(content).hexdigest()
+        copy = _LOCAL_COPIES.get(digest)
+        if copy is None or not os.path.isfile(copy):
+            folder = Path(tempfile.gettempdir()) / f"meshmark-dask-{os.getpid()}"
+            folder.mkdir(parents=True, exist_ok=True)
+            target = folder / (digest[:16] + "".join(Path(path).suffixes[-2:]))  # .ply, or .ply.gz
+            partial = target.with_name(f".{target.name}.tmp")
+            partial.write_bytes(content)
+            os.replace(partial, target)
+            copy = _LOCAL_COPIES[digest] = str(target)
+        local[path] = copy
+    if isinstance(task, dict):
+        task = {k: local.get(v, v) if isinstance(v, str) else v for k, v in task.items()}
+    return function(task)
+
+
 def _dask(
-    function: Callable, tasks: Sequence[Any], workers: int, address: str | None
+    function: Callable, tasks: Sequence[Any], workers: int, address: str | None,
+    files: dict[str, bytes] | None = None, log: Callable[[str], None] | None = print,
 ) -> Iterator[tuple[Any, Any]]:
     try:
         import distributed
     except ImportError:
         raise ConfigError("executor dask needs dask.distributed: pip install 'meshmark[dask]'") from None
+    import importlib.util
+
     cluster = None
     if address:
         client = distributed.Client(address)
     else:
+        # the dashboard needs bokeh; without it, none rather than a warning from every run
+        dashboard = "127.0.0.1:0" if importlib.util.find_spec("bokeh") is not None else None
         with _single_threaded_children():
             cluster = distributed.LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=dashboard
             )
         client = distributed.Client(cluster)
     try:
-        futures = client.map(function, list(tasks), pure=False)
+        check_cluster(client, log)
+        # by content: a worker need not see the client's files at the same path, or at all
+        shipped = {path: client.scatter(content, broadcast=False) for path, content in (files or {}).items()}
+        futures = [client.submit(_run_shipping_files, function, task, shipped, pure=False, retries=1)
+                   for task in tasks]
         by_key = {future.key: task for future, task in zip(futures, tasks, strict=True)}
         for future in distributed.as_completed(futures):
             yield by_key[future.key], future.result()
@@ -132,6 +216,8 @@ def run_tasks(
     kind: str = "serial",
     workers: int = 1,
     address: str | None = None,
+    files: dict[str, bytes] | None = None,
+    log: Callable[[str], None] | None = print,
 ) -> Iterator[tuple[Any, Any]]:
     """Run ``function(task)`` for every task; yield ``(task, result)`` as each finishes.
 
@@ -146,6 +232,18 @@ def run_tasks(
         Worker processes (``local``, and a dask cluster started here).
     address : str, optional
         Scheduler address of an existing dask cluster (``tcp://host:8786``).
+    files : dict, optional
+        ``dask`` only: file path -> content.  Each content is sent to the workers once, and a
+        task value equal to one of these paths reaches ``function`` as the path of a local copy
+        on the worker, so workers need no shared disk.
+    log : callable, optional
+        ``dask`` only: receives the line naming the cluster and its dashboard (default print).
+
+    Raises
+    ------
+    ConfigError
+        Unknown kind; for ``dask``, a worker with more than one thread or other package versions
+        (:func:`check_cluster`).  A dask task that fails is retried once before its error is raised.
     """
     if kind not in EXECUTOR_KINDS:
         raise ConfigError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTOR_KINDS)}")
@@ -155,4 +253,4 @@ def run_tasks(
         return _serial(function, tasks)
     if kind == "local":
         return _local(function, tasks, workers)
-    return _dask(function, tasks, workers, address)
+    return _dask(function, tasks, workers, address, files, log)

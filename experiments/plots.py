@@ -295,7 +295,8 @@ def draw_eer_by_level(table: pd.DataFrame, out_dir: Path, formats: Sequence[str]
         ax.set_xlabel("attack level")
         ax.set_ylabel("Gaussian EER ($D_w$)")
         ax.grid(True, which="major", alpha=0.3)
-    handles = [Line2D([], [], color=colours[i % len(colours)], lw=1.0, label=s) for i, s in enumerate(settings)]
+    handles = [Line2D([], [], color=colours[i % len(colours)], lw=1.0, label=setting)
+               for i, setting in enumerate(settings)]
     handles += [Line2D([], [], color="0.3", lw=1.0, ls="-", label="$H_0$ wrong-original"),
                 Line2D([], [], color="0.3", lw=1.0, ls="--", label="$H_0$ wrong-marked")]
     if floored_any:
@@ -308,8 +309,8 @@ def draw_eer_by_level(table: pd.DataFrame, out_dir: Path, formats: Sequence[str]
     return paths
 
 
-def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame | None = None, *,
-             formats: Sequence[str] = FORMATS, composite: bool = False) -> list[str]:
+def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame | None = None,
+             *, formats: Sequence[str] = FORMATS, composite: bool = False) -> list[str]:
     """All figures of a trial table into ``figures_dir``; returns the written paths.
 
     ``table`` is the run's :func:`~experiments.tables.summarise` output, computed here if
@@ -328,7 +329,8 @@ def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame 
     return paths
 
 
-def redraw(results_dir: str | Path, *, formats: Sequence[str] = FORMATS, composite: bool = False) -> list[str]:
+def redraw(results_dir: str | Path, *, formats: Sequence[str] = FORMATS,
+           composite: bool = False) -> list[str]:
     """Redraw the figures of a finished run from its ``trials.parquet``.
 
     Raises

@@ -397,7 +397,12 @@ def run(
             bar = tqdm(total=len(tasks), initial=len(tasks) - len(pending), desc=config.name,
                        unit="task", dynamic_ncols=True)
         try:
-            results = run_tasks(run_task, pending, kind=kind, workers=n_workers, address=address)
+            files = None
+            if kind == "dask":  # file meshes go by content: workers need not share the disk
+                files = {path: Path(path).read_bytes() for path in
+                         dict.fromkeys(t["mesh_path"] for t in pending if not t["mesh_shipped"])}
+            results = run_tasks(run_task, pending, kind=kind, workers=n_workers, address=address,
+                                files=files, log=print if verbose else None)
             for task, result in results:
                 frame = pd.DataFrame(result["columns"])
                 write_atomic(frame, shard_path(shards_dir, task["id"]))

@@ -435,7 +435,9 @@ def test_same_rows_for_serial_local_processes_and_dask(tmp_path):
     )
     serial = quiet_run(path, tmp_path / "serial", executor="serial")
     local = quiet_run(path, tmp_path / "local", executor="local", workers=2)
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+    loopback = "127.0.0.1:0"  # a free local port: 8787 may be taken by another cluster
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                      dashboard_address=loopback) as cluster:
         dask = quiet_run(path, tmp_path / "dask", executor="dask", address=cluster.scheduler_address)
     assert serial["n_rows"] == local["n_rows"] == dask["n_rows"] == 2 * 12
     reference = read_trials(tmp_path / "serial")
