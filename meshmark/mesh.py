@@ -7,10 +7,14 @@ just float64 vertex positions ``V`` (n×3) and int64 triangle indices ``F`` (m×
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import InvalidMeshError
+
+if TYPE_CHECKING:
+    from .io.source import SourceFile
 
 
 @dataclass(frozen=True, eq=False)
@@ -25,6 +29,11 @@ class Mesh:
         Where the mesh came from (a path or a shipped name); used in messages.
     notes : tuple of str
         What the loader did (dropped unreferenced vertices, decoded strips, ...).
+    source : meshmark.io.source.SourceFile, optional
+        What the file held besides positions and triangles (texture coordinates, normals,
+        materials, colours, custom properties, polygons as given), set by
+        :func:`meshmark.io.load` and kept by :meth:`with_vertices`, so that saving in the same
+        format writes the same file with only the positions changed.  The schemes never read it.
 
     Examples
     --------
@@ -38,11 +47,17 @@ class Mesh:
     faces: np.ndarray
     name: str = "<array>"
     notes: tuple[str, ...] = field(default_factory=tuple)
+    source: SourceFile | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         vertices, faces = validate_arrays(self.vertices, self.faces, self.name)
         object.__setattr__(self, "vertices", vertices)
         object.__setattr__(self, "faces", faces)
+        if self.source is not None and self.source.rows.shape[0] != vertices.shape[0]:
+            raise InvalidMeshError(
+                f"{self.name}: the source file maps {self.source.rows.shape[0]} vertices, the mesh has "
+                f"{vertices.shape[0]}"
+            )
 
     @property
     def n_vertices(self) -> int:
@@ -53,7 +68,7 @@ class Mesh:
         return int(self.faces.shape[0])
 
     def with_vertices(self, vertices: np.ndarray, note: str | None = None) -> Mesh:
-        """Same faces and name, new vertex positions (same count and order)."""
+        """Same faces, name and source file, new vertex positions (same count and order)."""
         vertices = np.asarray(vertices, dtype=np.float64)
         if vertices.shape != self.vertices.shape:
             raise InvalidMeshError(
@@ -61,7 +76,7 @@ class Mesh:
                 f"expected {self.vertices.shape}"
             )
         notes = self.notes + ((note,) if note else ())
-        return Mesh(vertices, self.faces, self.name, notes)
+        return Mesh(vertices, self.faces, self.name, notes, self.source)
 
     def referenced(self) -> np.ndarray:
         """Boolean mask of vertices used by at least one face."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from .parse import (
     _TextLines,
     _tokens_per_row,
 )
+from .source import format_float, parse_tokens, splice, token_spans, turned_vertex_normals
 
 _OFF_KEYWORD = re.compile(rb"(ST)?C?N?OFF", re.IGNORECASE)
 
@@ -120,3 +122,72 @@ def _off_polygons(
             flat.append(_int_token(token, lambda r=r: f"{locate(r)}: face index"))
         sizes[r] = k
     return np.array(flat, dtype=np.int64), sizes
+
+
+# ---- writing the file back (see meshmark.io.source) ---------------------------------------------
+@dataclass(frozen=True, eq=False)
+class _OffLayout:
+    xyz_spans: np.ndarray  # (file vertices, 3, 2): bytes of x, y, z
+    normal_spans: np.ndarray  # (file vertices, 3, 2) for NOFF, else empty
+    normal_values: np.ndarray
+
+    @property
+    def n_normals(self) -> int:
+        return int(self.normal_values.shape[0])
+
+
+def _off_layout(data: bytes, vertices: np.ndarray, faces: np.ndarray, header, spans
+                ) -> tuple[_OffLayout, tuple[str, ...], list[str]]:
+    """Where an OFF file's vertex coordinates (and NOFF normals) sit, and what else it holds."""
+    line_break = ord("\n") if b"\n" in data or b"\r" not in data else ord("\r")
+    starts, ends, lines = token_spans(data, comments=True, line_break=line_break)
+    first_tokens = np.flatnonzero(np.r_[True, lines[1:] != lines[:-1]]) if lines.size else lines
+    per_line = np.diff(np.r_[first_tokens, starts.size])
+    n = vertices.shape[0]
+    first = 1 if per_line.size and per_line[0] > 1 else 2  # "OFF n m k" or "OFF" then "n m k"
+    keyword = data[starts[0]:ends[0]].upper() if starts.size else b""
+    with_normals = b"N" in keyword[:-3]
+    need = 6 if with_normals else 3
+    if first_tokens.size < first + n or (n and per_line[first:first + n].min() < need):
+        raise _FileProblem("the vertex lines could not be located")
+    index = first_tokens[first:first + n, None] + np.arange(need)[None, :]
+    located = np.stack([starts[index], ends[index]], axis=-1)
+    values = parse_tokens(data, located[..., 0].ravel(), located[..., 1].ravel())
+    if values is None:
+        raise _FileProblem("the vertex lines as written are not numbers")
+    values = values.reshape(n, need)
+    if not np.array_equal(values[:, :3], vertices, equal_nan=True):
+        raise _FileProblem("the vertex lines as written do not give back the positions read")
+    kept = []
+    if n and per_line[first:first + n].max() > need:
+        kept.append("vertex colours or texture coordinates")
+    count_at = first_tokens[first - 1] + (1 if first == 1 else 0) + 1  # the face count
+    n_faces = int(parse_tokens(data, starts[count_at:count_at + 1], ends[count_at:count_at + 1])[0])
+    face_lines = first_tokens[first + n:first + n + n_faces]
+    corners = parse_tokens(data, starts[face_lines], ends[face_lines])
+    if corners is not None and corners.size:
+        if np.any(per_line[first + n:first + n + corners.size] > corners + 1):
+            kept.append("face colours")
+        if np.any(corners != 3):
+            kept.append(f"{corners.size:,} faces as given (polygons; the schemes see {faces.shape[0]:,} triangles)")
+    layout = _OffLayout(located[:, :3], located[:, 3:6] if with_normals else np.zeros((0, 3, 2), np.int64),
+                        values[:, 3:6] if with_normals else np.zeros((0, 3)))
+    return layout, tuple(kept), []
+
+
+def _write_off_source(source, vertices: np.ndarray, faces: np.ndarray, normals: str) -> tuple[bytes, int]:
+    """The OFF file as read with the moved vertices' coordinates (and NOFF normals) rewritten."""
+    layout: _OffLayout = source.layout
+    positions, moved = source.file_positions(vertices)
+    rows = np.flatnonzero(moved)
+    spans = [layout.xyz_spans[rows].reshape(-1, 2)]
+    texts = [format_float(x) for x in positions[rows].ravel().tolist()]
+    turned = 0
+    if normals == "recompute" and layout.n_normals and rows.size:
+        new_normals, changed = turned_vertex_normals(source, faces, positions, moved, layout.normal_values)
+        turned = int(changed.sum())
+        spans.append(layout.normal_spans[changed].reshape(-1, 2))
+        texts += [format_float(x, "f4") for x in new_normals[changed].ravel().tolist()]
+    every = np.concatenate(spans)
+    order = np.argsort(every[:, 0], kind="stable")
+    return splice(source.data, every[order], [texts[i] for i in order.tolist()]), turned

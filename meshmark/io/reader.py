@@ -19,10 +19,11 @@ from ..errors import ConfigError, InvalidMeshError, MeshFormatError, MeshmarkErr
 from ..limits import Limits, MeshLimitError
 from ..mesh import Mesh
 from .npz import _parse_npz
-from .obj import _parse_obj
-from .off import _parse_off
+from .obj import _obj_layout, _parse_obj
+from .off import _off_layout, _parse_off
 from .parse import _check_count, _check_expansion, _FileProblem, _format_of, _one_line
-from .ply import _PLY_HEADER_SEARCH, _parse_ply, _parse_ply_header
+from .source import SourceFile
+from .ply import _PLY_HEADER_SEARCH, _parse_ply, _parse_ply_header, _ply_layout
 from .stl import _parse_stl
 
 #: Extensions :func:`load` understands (case-insensitive).
@@ -40,8 +41,9 @@ def load(
     max_bytes: int | None = None,
     max_line_bytes: int | None = None,
     limits: Limits | None = None,
+    keep_source: bool = True,
 ) -> Mesh:
-    """Read a triangle mesh from an OFF, OBJ, PLY, STL or NPZ file.
+    """Read a triangle mesh from an OFF, OBJ, PLY, STL, NPZ, glTF or GLB file.
 
     The format comes from the extension (case-insensitive, see :data:`SUPPORTED_READ`;
     a trailing ``.gz`` is decompressed).  Vertex positions are kept exactly (float64,
@@ -75,6 +77,11 @@ def load(
         All limits at once; by default :meth:`Limits.from_env` (the defaults unless
         ``MESHMARK_MAX_VERTICES`` etc. are set).  The keyword arguments above
         override single fields.
+    keep_source : bool
+        Keep what an OBJ, PLY, OFF or glTF/GLB file holds besides positions and triangles in
+        ``mesh.source`` (:class:`~meshmark.io.source.SourceFile`), so that :func:`save` in the
+        same format writes the same file with only the positions changed.  ``False`` saves the
+        memory of the file's bytes.
 
     Returns
     -------
@@ -123,6 +130,7 @@ def load(
     # every parser checks finiteness and ranges itself.
     with fh, np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         fmt, gzipped = _format_of(path, SUPPORTED_READ, name, "read")
+        original = None
         try:
             if fmt == ".npz":
                 vertices, faces, notes = _parse_npz(fh, size, limits)
@@ -131,13 +139,16 @@ def load(
                 data, notes = _READERS[fmt](source)
                 if not data:
                     raise _FileProblem("the file is empty (after decompression)")
+                spans: dict = {}
                 if fmt == ".ply":
-                    vertices, faces, more = _parse_ply(data, limits, source.header)
+                    vertices, faces, more = _parse_ply(data, limits, source.header, spans)
                 else:
                     vertices, faces, more = _PARSERS[fmt](data, limits)
                 notes = more + notes
+                if keep_source and fmt in _LAYOUTS:
+                    original = _source_parts(fmt, data, vertices, faces, source.header, spans, notes)
                 del data, source
-            return _finish(vertices, faces, notes, name, unreferenced)
+            return _finish(vertices, faces, notes, name, unreferenced, original)
         except _FileProblem as problem:
             raise problem.kind(f"{name}: {_one_line(str(problem))[:_MESSAGE_LIMIT]}") from None
         except MeshmarkError:
@@ -386,11 +397,26 @@ _READERS: dict[str, Callable[[_Source], tuple[bytes, list[str]]]] = {
 }
 
 
+def _source_parts(fmt: str, data: bytes, vertices: np.ndarray, faces: np.ndarray, header, spans: dict,
+                  notes: list[str]) -> tuple | None:
+    """(format, data, layout, kept, normals) for the mesh's :class:`SourceFile`, or None (with a
+    note) when the file's other content cannot be mapped: the mesh is then written as plain
+    positions and triangles."""
+    try:
+        layout, kept, more = _LAYOUTS[fmt](data, vertices, faces, header, spans)
+    except _FileProblem as problem:
+        notes.append(f"written back as positions and triangles only ({_one_line(str(problem))[:200]})")
+        return None
+    notes += more
+    return fmt, data, layout, kept
+
+
 def _finish(vertices: np.ndarray, faces: np.ndarray, notes: list[str], name: str,
-            unreferenced: str) -> Mesh:
+            unreferenced: str, original: tuple | None = None) -> Mesh:
     """Drop (or count) unreferenced vertices, check coordinates, build the Mesh."""
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
+    positions = vertices  # the file's, all of them
     n_vertices = vertices.shape[0]
     if n_vertices == 0:
         raise _FileProblem("the file has no vertices: not a mesh")
@@ -418,9 +444,21 @@ def _finish(vertices: np.ndarray, faces: np.ndarray, notes: list[str], name: str
             notes.append(f"dropped {n_unused} unreferenced vertices (the others keep their order)")
         else:
             notes.append(f"kept {n_unused} unreferenced vertices")
-    return Mesh(vertices, faces, name=name, notes=tuple(notes))
+    source = None
+    if original is not None:
+        fmt, data, layout, kept = original
+        source = SourceFile(fmt, data, np.flatnonzero(keep), positions, layout, kept,
+                            getattr(layout, "n_normals", 0), faces)
+    return Mesh(vertices, faces, name=name, notes=tuple(notes), source=source)
 
 
 _PARSERS: dict[str, Callable[[bytes, Limits], tuple[np.ndarray, np.ndarray, list[str]]]] = {
     ".off": _parse_off, ".obj": _parse_obj, ".ply": _parse_ply, ".stl": _parse_stl,
 }
+
+
+def _obj_parts(data, vertices, faces, header, spans):
+    return _obj_layout(data, vertices, faces.shape[0])
+
+
+_LAYOUTS: dict[str, Callable] = {".obj": _obj_parts, ".ply": _ply_layout, ".off": _off_layout}

@@ -16,7 +16,11 @@ import numpy as np
 
 from ..errors import InvalidMeshError, MeshFormatError
 from ..mesh import Mesh
+from .obj import _write_obj_source
+from .off import _write_off_source
 from .parse import _format_of
+from .ply import _write_ply_source
+from .source import NORMAL_MODES
 from .stl import _STL_RECORD
 
 #: Extensions :func:`save` writes (case-insensitive).
@@ -29,30 +33,46 @@ def save(
     mesh: Mesh,
     path: str | os.PathLike,
     *,
-    binary: bool = True,
+    binary: bool | None = None,
     allow_lossy: bool = False,
     float32: bool = False,
+    normals: str = "recompute",
+    details: dict | None = None,
 ) -> list[str]:
     """Write a mesh; lossless (bit-exact float64) unless explicitly allowed otherwise.
 
     Formats by extension (:data:`SUPPORTED_WRITE`): ``.ply`` (binary little-endian
     double x, y, z and ``uchar``/``int`` face lists; ASCII with shortest round-trip
     decimals when ``binary=False``), ``.off``/``.obj`` (shortest round-trip decimals),
-    ``.npz`` (the arrays themselves) and ``.stl`` (binary float32: lossy).  A
-    trailing ``.gz`` compresses the text formats.  The file is written to a temporary
-    name in the same directory and moved into place, so a failure never leaves a
-    half-written file.
+    ``.npz`` (the arrays themselves), ``.stl`` (binary float32: lossy) and ``.gltf``/``.glb``
+    (float32 positions: lossy).  A trailing ``.gz`` compresses the text formats.  The file is
+    written to a temporary name in the same directory and moved into place, so a failure never
+    leaves a half-written file.
+
+    A mesh loaded from an OBJ, PLY, OFF or glTF/GLB file and written in the same format is
+    written as that file with only the positions of the moved vertices changed (see
+    :mod:`meshmark.io.source`): texture coordinates, materials, groups, colours, custom
+    properties, comments and polygons pass through as read.  PLY positions stored as float
+    are widened to double.  In another format only positions and triangles are written, and
+    a warning lists what is dropped.
 
     Parameters
     ----------
     mesh : Mesh
     path : str or path-like
-    binary : bool
-        PLY only: binary (default) or ASCII.  Other formats have one encoding.
+    binary : bool, optional
+        PLY only: binary or ASCII; by default the encoding of the PLY file the mesh was read
+        from, else binary.  Other formats have one encoding.
     allow_lossy : bool
-        Permit float32 output (STL, ``float32=True``); a warning is returned.
+        Permit float32 output (STL, glTF/GLB, ``float32=True``); a warning is returned.
     float32 : bool
         PLY only: store x, y, z as float32 (lossy; needs ``allow_lossy``).
+    normals : {"recompute", "keep"}
+        Normals of the source file at vertices whose surface moved: turned with it (default),
+        or written as read.
+    details : dict, optional
+        Filled with what was written: ``kept`` (what passed through from the source file, in
+        words), ``normals`` (``"turned"``, ``"kept"`` or ``"none"``) and ``normals_turned``.
 
     Returns
     -------
@@ -92,15 +112,18 @@ def save(
         )
     if float32 and fmt != ".ply":
         raise MeshFormatError(f"{name}: float32=True applies to PLY only")
+    if normals not in NORMAL_MODES:
+        raise MeshFormatError(f"{name}: normals must be 'recompute' or 'keep', got {normals!r}")
     messages: list[str] = []
     vertices = mesh.vertices
-    if fmt == ".stl" or float32:
-        why = "STL" if fmt == ".stl" else "float32 PLY"
+    lossy = fmt in _FLOAT32_FORMATS or float32
+    if lossy:
+        why = _FLOAT32_FORMATS.get(fmt, "float32 PLY")
         if not allow_lossy:
             raise MeshFormatError(
                 f"{name}: {why} stores float32 coordinates and would lose the watermark "
                 "(relative changes ~1e-6); save as .ply (double), .off, .obj or .npz, or pass "
-                "allow_lossy=True"
+                "allow_lossy=True (--allow-lossy)"
             )
         vertices = _as_float32(mesh.vertices, name)
         error = float(np.max(np.abs(vertices.astype(np.float64) - mesh.vertices)))
@@ -115,6 +138,32 @@ def save(
                 f"{name}: STL keeps no shared vertices; load() merges corners with identical "
                 "coordinates back"
             )
+
+    source = mesh.source
+    info: dict = {"kept": [], "normals": "none", "normals_turned": 0}
+    if source is not None:
+        same = source.format == fmt and source.same_faces(mesh.faces)
+        if same and fmt == ".ply" and binary is not None and binary != source.layout.binary:
+            same = False  # another encoding: written anew
+        if same:
+            content, turned = _write_source(source, mesh.vertices, mesh.faces, normals, float32)
+            info = {"kept": list(source.kept), "normals": "none" if not source.normals else
+                    "turned" if normals == "recompute" else "kept", "normals_turned": turned}
+            if details is not None:
+                details.update(info)
+            try:
+                _atomic_write(path, lambda fh: fh.write(content), gzipped)
+            except OSError as exc:
+                raise MeshFormatError(f"{name}: cannot write the file ({exc.strerror or exc})") from None
+            return messages
+        if source.kept:
+            messages.append(
+                f"{name}: the mesh was read from a {source.format} file; as {fmt} only positions and "
+                f"triangles are written, not: {'; '.join(source.kept)}"
+            )
+    if details is not None:
+        details.update(info)
+    binary = True if binary is None else binary
 
     def write(fh: BinaryIO) -> None:
         if fmt == ".ply":
@@ -133,6 +182,21 @@ def save(
     except OSError as exc:
         raise MeshFormatError(f"{name}: cannot write the file ({exc.strerror or exc})") from None
     return messages
+
+
+_FLOAT32_FORMATS = {".stl": "STL"}
+
+
+def _write_source(source, vertices: np.ndarray, faces: np.ndarray, normals: str,
+                  float32: bool) -> tuple[bytes, int]:
+    """The source file with the new positions: its bytes and the count of normals turned."""
+    if source.format == ".obj":
+        return _write_obj_source(source, vertices, faces, normals)
+    if source.format == ".ply":
+        return _write_ply_source(source, vertices, faces, normals, float32)
+    if source.format == ".off":
+        return _write_off_source(source, vertices, faces, normals)
+    raise MeshFormatError(f"cannot write {source.format} files back")  # pragma: no cover
 
 
 def _as_float32(vertices: np.ndarray, name: str) -> np.ndarray:
