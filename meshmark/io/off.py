@@ -169,7 +169,8 @@ def _off_layout(data: bytes, vertices: np.ndarray, faces: np.ndarray, header, sp
         if np.any(per_line[first + n:first + n + corners.size] > corners + 1):
             kept.append("face colours")
         if np.any(corners != 3):
-            kept.append(f"{corners.size:,} faces as given (polygons; the schemes see {faces.shape[0]:,} triangles)")
+            kept.append(f"{corners.size:,} faces as given (polygons; the schemes see "
+                        f"{faces.shape[0]:,} triangles)")
     layout = _OffLayout(located[:, :3], located[:, 3:6] if with_normals else np.zeros((0, 3, 2), np.int64),
                         values[:, 3:6] if with_normals else np.zeros((0, 3)))
     return layout, tuple(kept), []

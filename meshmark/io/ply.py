@@ -687,7 +687,8 @@ def _write_ply_source(source, vertices: np.ndarray, faces: np.ndarray, normals: 
     if changed.any():
         spans.append(layout.normal_spans[changed].reshape(-1, 2))
         types = [layout.properties[i].dtype for i in layout.normal_axes] * int(changed.sum())
-        texts += [format_float(x, t) for x, t in zip(new_normals[changed].ravel().tolist(), types, strict=True)]
+        values = new_normals[changed].ravel().tolist()
+        texts += [format_float(x, t) for x, t in zip(values, types, strict=True)]
     every = np.concatenate(spans)
     order = np.argsort(every[:, 0], kind="stable")
     return header + splice(bytes(body), every[order], [texts[i] for i in order.tolist()]), int(changed.sum())

@@ -22,8 +22,8 @@ from .npz import _parse_npz
 from .obj import _obj_layout, _parse_obj
 from .off import _off_layout, _parse_off
 from .parse import _check_count, _check_expansion, _FileProblem, _format_of, _one_line
-from .source import SourceFile
 from .ply import _PLY_HEADER_SEARCH, _parse_ply, _parse_ply_header, _ply_layout
+from .source import SourceFile
 from .stl import _parse_stl
 
 #: Extensions :func:`load` understands (case-insensitive).

@@ -154,7 +154,8 @@ def turned_normals(normals: np.ndarray, before: np.ndarray, after: np.ndarray,
     Examples
     --------
     >>> n = np.array([[0.0, 0.6, 0.8]])
-    >>> turned, changed = turned_normals(n, np.array([[0.0, 0, 1]]), np.array([[0.0, 1, 0]]), np.array([True]))
+    >>> up, side = np.array([[0.0, 0, 1]]), np.array([[0.0, 1, 0]])
+    >>> turned, changed = turned_normals(n, up, side, np.array([True]))
     >>> np.round(turned, 6).tolist(), changed.tolist()
     [[0.0, 0.8, -0.6]], [True]
     """
