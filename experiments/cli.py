@@ -122,14 +122,16 @@ def cmd_embed(args: argparse.Namespace) -> int:
     weak = weak_key_warning(key)
     mesh = _load_mesh(args.input, args)
     marked, report = scheme.embed(mesh, key)
-    warnings = save(marked, args.output)
+    written: dict = {}
+    warnings = save(marked, args.output, allow_lossy=args.allow_lossy, details=written,
+                    normals="keep" if args.keep_normals else "recompute")
     if weak:
         warnings.insert(0, weak)
     info = report.to_dict()
     details = info.pop("details")
     details.pop("interval_ratios", None)
     details.pop("moved_per_pass", None)
-    payload = {"output": args.output, **info, "details": details, "warnings": warnings}
+    payload = {"output": args.output, **info, "details": details, "warnings": warnings, "written": written}
     lines = [
         f"wrote {args.output} ({marked.n_vertices} vertices, {marked.n_faces} faces, float64)",
         f"scheme {report.scheme}  SNR {report.snr_db:.2f} dB (eq 30)  "
@@ -138,10 +140,22 @@ def cmd_embed(args: argparse.Namespace) -> int:
         f"(of the bbox diagonal), {report.moved_vertices} vertices moved",
         f"passes {report.iterations}  converged {report.converged}  ratio reached D_w = {report.ratio:.4f}",
         *[f"{k}: {v}" for k, v in details.items()],
+        *_written_lines(args.input, written),
         *[f"warning: {w}" for w in warnings],
     ]
     _emit(args, payload, lines)
     return 0
+
+
+def _written_lines(source: str, written: dict) -> list[str]:
+    """What passed through from the input file, and what became of its normals."""
+    lines = [f"kept from {source}: {'; '.join(written['kept'])}"] if written.get("kept") else []
+    if written.get("normals") == "turned":
+        lines.append(f"normals: {written['normals_turned']} turned with the surface where it moved, the "
+                     "others as read (--keep-normals writes all as read)")
+    elif written.get("normals") == "kept":
+        lines.append("normals: written as read (--keep-normals)")
+    return lines
 
 
 def cmd_detect(args: argparse.Namespace) -> int:
@@ -259,9 +273,11 @@ def cmd_attack(args: argparse.Namespace) -> int:
         steps = [(steps[0][0], steps[0][1], params)]
     mesh = _load_mesh(args.input, args)
     out, facts = attacks.apply_chain(mesh, steps, seed=args.seed)
-    warnings = save(out, args.output)
-    payload = {"output": args.output, "facts": facts, "warnings": warnings}
-    lines = [f"wrote {args.output} ({out.n_vertices} vertices, {out.n_faces} faces)"]
+    written: dict = {}
+    warnings = save(out, args.output, allow_lossy=args.allow_lossy, details=written)
+    payload = {"output": args.output, "facts": facts, "warnings": warnings, "written": written}
+    lines = [f"wrote {args.output} ({out.n_vertices} vertices, {out.n_faces} faces)",
+             *_written_lines(args.input, written)]
     for f in facts:
         lines.append("  " + ", ".join(f"{k}={v}" for k, v in f.items() if not isinstance(v, dict)))
     _emit(args, payload, lines)
@@ -340,9 +356,18 @@ def build_parser() -> argparse.ArgumentParser:
                        help="scheme parameter, repeatable (e.g. t_deg=1.4, b=0.6, operator=mean)")
         p.add_argument("--json", action="store_true", help="print one JSON object")
 
-    p = sub.add_parser("embed", help="watermark a mesh", description="Watermark INPUT into OUTPUT (float64).")
+    def output_args(p):
+        p.add_argument("--allow-lossy", action="store_true", help="allow an output format that stores "
+                       "float32 positions (STL, glTF/GLB), which may lose the watermark")
+
+    p = sub.add_parser("embed", help="watermark a mesh", description="Watermark INPUT into OUTPUT (float64). "
+                       "Written in the input's format, OUTPUT is the input file with only the positions "
+                       "changed (texture coordinates, materials, colours, properties, polygons as given).")
     p.add_argument("input")
     p.add_argument("output")
+    p.add_argument("--keep-normals", action="store_true",
+                   help="write the input's normals as read (default: turned with the surface where it moved)")
+    output_args(p)
     scheme_args(p)
     limit_args(p)
     p.set_defaults(func=cmd_embed)
@@ -372,6 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--param", action="append", metavar="NAME=VALUE")
     p.add_argument("--json", action="store_true")
+    output_args(p)
     limit_args(p)
     p.set_defaults(func=cmd_attack)
 

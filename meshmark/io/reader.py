@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import ConfigError, InvalidMeshError, MeshFormatError, MeshmarkError
 from ..limits import Limits, MeshLimitError
 from ..mesh import Mesh
+from .gltf import _parse_gltf
 from .npz import _parse_npz
 from .obj import _obj_layout, _parse_obj
 from .off import _off_layout, _parse_off
@@ -28,7 +29,7 @@ from .stl import _parse_stl
 
 #: Extensions :func:`load` understands (case-insensitive).
 SUPPORTED_READ: tuple[str, ...] = (
-    ".off", ".obj", ".ply", ".stl", ".npz", ".off.gz", ".obj.gz", ".ply.gz", ".stl.gz",
+    ".off", ".obj", ".ply", ".stl", ".npz", ".gltf", ".glb", ".off.gz", ".obj.gz", ".ply.gz", ".stl.gz",
 )
 
 
@@ -142,6 +143,9 @@ def load(
                 spans: dict = {}
                 if fmt == ".ply":
                     vertices, faces, more = _parse_ply(data, limits, source.header, spans)
+                elif fmt in (".gltf", ".glb"):
+                    vertices, faces, more = _parse_gltf(data, limits, fmt == ".glb",
+                                                        _sibling_reader(path, limits), spans)
                 else:
                     vertices, faces, more = _PARSERS[fmt](data, limits)
                 notes = more + notes
@@ -392,8 +396,39 @@ def _read_stl(source: _Source) -> tuple[bytes, list[str]]:
     return data, notes
 
 
+def _read_all(source: _Source) -> tuple[bytes, list[str]]:
+    """glTF/GLB: no line screen (a data URI is one long line); the size is bounded by max_bytes."""
+    return source.rest(), []
+
+
+def _sibling_reader(path: Path, limits: Limits) -> Callable[[str], bytes]:
+    """Reads a glTF buffer file named by a URI: only a file beside the glTF file, as guarded as
+    the glTF file itself, all of them within ``max_bytes``."""
+    left = [limits.max_bytes]
+
+    def read(uri: str) -> bytes:
+        if not uri or any(c in uri for c in "/\\:") or uri.startswith("."):
+            raise _FileProblem(f"buffer file {uri[:60]!r}: only a file beside the glTF file is read "
+                               "(no directory, no URL)")
+        sibling = path.parent / uri
+        try:
+            fh, size = _open_input(sibling, str(sibling), limits)
+        except MeshmarkError as exc:
+            why = str(exc).split(": ", 1)[-1]
+            raise _FileProblem(f"buffer file {uri[:60]!r}: {why}", type(exc)) from None
+        with fh:
+            if size > left[0]:
+                raise _FileProblem(f"the glTF buffers have more than max_bytes={limits.max_bytes:,} bytes",
+                                   MeshLimitError)
+            left[0] -= size
+            return fh.read(size)
+
+    return read
+
+
 _READERS: dict[str, Callable[[_Source], tuple[bytes, list[str]]]] = {
     ".off": _read_text("OFF"), ".obj": _read_text("OBJ"), ".ply": _read_ply, ".stl": _read_stl,
+    ".gltf": _read_all, ".glb": _read_all,
 }
 
 
@@ -461,4 +496,9 @@ def _obj_parts(data, vertices, faces, header, spans):
     return _obj_layout(data, vertices, faces.shape[0])
 
 
-_LAYOUTS: dict[str, Callable] = {".obj": _obj_parts, ".ply": _ply_layout, ".off": _off_layout}
+def _gltf_parts(data, vertices, faces, header, spans):
+    return spans["layout"]  # the parser found it
+
+
+_LAYOUTS: dict[str, Callable] = {".obj": _obj_parts, ".ply": _ply_layout, ".off": _off_layout,
+                                 ".gltf": _gltf_parts, ".glb": _gltf_parts}

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import InvalidMeshError, MeshFormatError
 from ..mesh import Mesh
+from .gltf import _write_gltf, _write_gltf_source
 from .obj import _write_obj_source
 from .off import _write_off_source
 from .parse import _format_of
@@ -25,7 +26,7 @@ from .stl import _STL_RECORD
 
 #: Extensions :func:`save` writes (case-insensitive).
 SUPPORTED_WRITE: tuple[str, ...] = (
-    ".ply", ".off", ".obj", ".npz", ".stl", ".ply.gz", ".off.gz", ".obj.gz",
+    ".ply", ".off", ".obj", ".npz", ".stl", ".glb", ".gltf", ".ply.gz", ".off.gz", ".obj.gz",
 )
 
 
@@ -174,6 +175,8 @@ def save(
             _write_obj(fh, vertices, mesh.faces)
         elif fmt == ".npz":
             _write_npz(fh, vertices, mesh.faces)
+        elif fmt in (".glb", ".gltf"):
+            fh.write(_write_gltf(vertices, mesh.faces, binary=fmt == ".glb"))
         else:
             _write_stl(fh, vertices, mesh.faces)
 
@@ -184,7 +187,7 @@ def save(
     return messages
 
 
-_FLOAT32_FORMATS = {".stl": "STL"}
+_FLOAT32_FORMATS = {".stl": "STL", ".glb": "GLB", ".gltf": "glTF"}
 
 
 def _write_source(source, vertices: np.ndarray, faces: np.ndarray, normals: str,
@@ -196,6 +199,8 @@ def _write_source(source, vertices: np.ndarray, faces: np.ndarray, normals: str,
         return _write_ply_source(source, vertices, faces, normals, float32)
     if source.format == ".off":
         return _write_off_source(source, vertices, faces, normals)
+    if source.format in (".gltf", ".glb"):
+        return _write_gltf_source(source, vertices, faces, normals)
     raise MeshFormatError(f"cannot write {source.format} files back")  # pragma: no cover
 
 
