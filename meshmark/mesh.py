@@ -7,7 +7,7 @@ just float64 vertex positions ``V`` (n×3) and int64 triangle indices ``F`` (m×
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -77,6 +77,70 @@ class Mesh:
             )
         notes = self.notes + ((note,) if note else ())
         return Mesh(vertices, self.faces, self.name, notes, self.source)
+
+    @classmethod
+    def from_trimesh(cls, mesh: Any, name: str | None = None) -> Mesh:
+        """A mesh of a ``trimesh.Trimesh`` (float64, vertex order kept; needs trimesh).
+
+        Examples
+        --------
+        >>> import trimesh
+        >>> box = trimesh.creation.box()
+        >>> mesh = Mesh.from_trimesh(box)
+        >>> mesh.n_vertices, mesh.n_faces
+        (8, 12)
+        >>> bool(np.array_equal(mesh.to_trimesh().vertices, mesh.vertices))
+        True
+        """
+        from .convert import from_trimesh
+
+        return from_trimesh(mesh, name)
+
+    def to_trimesh(self) -> Any:
+        """A ``trimesh.Trimesh`` of this mesh, no vertex merged or reordered (needs trimesh).
+
+        Examples
+        --------
+        >>> Mesh(np.eye(3), np.array([[0, 1, 2]])).to_trimesh().faces.tolist()
+        [[0, 1, 2]]
+        """
+        from .convert import to_trimesh
+
+        return to_trimesh(self)
+
+    @classmethod
+    def from_open3d(cls, mesh: Any, name: str | None = None) -> Mesh:
+        """A mesh of an ``open3d.geometry.TriangleMesh`` (needs open3d: ``pip install open3d``).
+
+        Examples
+        --------
+        >>> mesh = Mesh(np.eye(3), np.array([[0, 1, 2]]))
+        >>> try:
+        ...     same = bool(np.array_equal(Mesh.from_open3d(mesh.to_open3d()).vertices, mesh.vertices))
+        ... except ImportError:  # open3d is not installed: a one-line error names it
+        ...     same = True
+        >>> same
+        True
+        """
+        from .convert import from_open3d
+
+        return from_open3d(mesh, name)
+
+    def to_open3d(self) -> Any:
+        """An ``open3d.geometry.TriangleMesh`` of this mesh (needs open3d: ``pip install open3d``).
+
+        Examples
+        --------
+        >>> try:
+        ...     triangles = len(Mesh(np.eye(3), np.array([[0, 1, 2]])).to_open3d().triangles)
+        ... except ImportError:  # open3d is not installed
+        ...     triangles = 1
+        >>> triangles
+        1
+        """
+        from .convert import to_open3d
+
+        return to_open3d(self)
 
     def referenced(self) -> np.ndarray:
         """Boolean mask of vertices used by at least one face."""

@@ -157,7 +157,7 @@ def turned_normals(normals: np.ndarray, before: np.ndarray, after: np.ndarray,
     >>> up, side = np.array([[0.0, 0, 1]]), np.array([[0.0, 1, 0]])
     >>> turned, changed = turned_normals(n, up, side, np.array([True]))
     >>> np.round(turned, 6).tolist(), changed.tolist()
-    [[0.0, 0.8, -0.6]], [True]
+    ([[0.0, 0.8, -0.6]], [True])
     """
     out = np.array(normals, dtype=np.float64, copy=True)
     a_len = np.linalg.norm(before, axis=1)
