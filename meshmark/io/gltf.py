@@ -81,10 +81,10 @@ def _document(data: bytes, binary: bool, read_sibling: Callable[[str], bytes] | 
                 raise _FileProblem("a GLB chunk runs past the end of the file: truncated")
             chunks.append((kind, data[at + 8:at + 8 + size]))
             at += 8 + size + (-size % 4)
-        text = next((c for k, c in chunks if k == _JSON_CHUNK), None)
-        if text is None:
-            raise _FileProblem("the GLB file has no JSON chunk")
-        blob = next((c for k, c in chunks if k == _BIN_CHUNK), None)
+        if not chunks or chunks[0][0] != _JSON_CHUNK:
+            raise _FileProblem("the GLB file does not start with a JSON chunk")
+        text = chunks[0][1]
+        blob = next((c for k, c in chunks[1:] if k == _BIN_CHUNK), None)
     else:
         text = data
     try:
@@ -97,7 +97,7 @@ def _document(data: bytes, binary: bool, read_sibling: Callable[[str], bytes] | 
     with warnings.catch_warnings():  # pygltflib warns about what it does not model: not our user's concern
         warnings.simplefilter("ignore")
         gltf = pygltflib.GLTF2.gltf_from_json(decoded)
-    buffers, origin = [], []
+    contents, origin = [], []
     for index, buffer in enumerate(gltf.buffers or []):
         uri = buffer.uri
         if uri is None:
@@ -120,9 +120,9 @@ def _document(data: bytes, binary: bool, read_sibling: Callable[[str], bytes] | 
         length = buffer.byteLength
         if not isinstance(length, int) or length < 0 or length > len(content):
             raise _FileProblem(f"buffer {index} declares {length!r} bytes but holds {len(content):,}")
-        buffers.append(bytes(content))
+        contents.append(bytes(content))
         origin.append(where)
-    return gltf, buffers, origin
+    return gltf, contents, origin
 
 
 def _accessor(gltf, buffers: list[bytes], index: Any, want: str, kinds: tuple[str, ...], what: str,
@@ -254,9 +254,10 @@ def _parse_gltf(data: bytes, limits: Limits, binary: bool, read_sibling: Callabl
 
 
 def _write_gltf_source(source, vertices: np.ndarray, faces: np.ndarray, normals: str) -> tuple[bytes, int]:
-    """The glTF/GLB file as read with float32 positions (and turned normals) in its buffers."""
+    """The glTF/GLB file as read with float32 positions (and turned normals) in its buffers; its JSON
+    as read but for the positions' min/max and the buffers' data URIs."""
     layout: _GltfLayout = source.layout
-    gltf, _, _ = _document(source.data, layout.binary, lambda uri: b"")
+    document = json.loads(_json_text(source.data, layout.binary))
     buffers = [bytearray(b) for b in layout.buffers]
     positions, moved = source.file_positions(vertices)
     turned = 0
@@ -267,20 +268,26 @@ def _write_gltf_source(source, vertices: np.ndarray, faces: np.ndarray, normals:
     for block in layout.positions:
         view = _view(buffers, block)
         view[:] = positions[block.row:block.row + block.count]
-        accessor = gltf.accessors[block.accessor]
         if block.count:  # min and max are required of POSITION, and must bound the values
-            accessor.min, accessor.max = view.min(axis=0).tolist(), view.max(axis=0).tolist()
+            accessor = document["accessors"][block.accessor]
+            accessor["min"], accessor["max"] = view.min(axis=0).tolist(), view.max(axis=0).tolist()
     for block in layout.normals:
         _view(buffers, block)[:] = new_normals[block.row:block.row + block.count]
     for index, (content, origin) in enumerate(zip(buffers, layout.buffer_from, strict=True)):
         if origin != "glb":
-            gltf.buffers[index].uri = _DATA_URI + base64.b64encode(bytes(content)).decode("ascii")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        if not layout.binary:
-            return gltf.gltf_to_json().encode("utf-8"), turned
-        text = gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+            document["buffers"][index]["uri"] = _DATA_URI + base64.b64encode(bytes(content)).decode("ascii")
+    if not layout.binary:
+        return json.dumps(document, indent=2).encode("utf-8"), turned
+    text = json.dumps(document, separators=(",", ":")).encode("utf-8")
     return _glb(text, bytes(buffers[0]) if layout.buffer_from[:1] == ("glb",) else None), turned
+
+
+def _json_text(data: bytes, binary: bool) -> bytes:
+    """The JSON of a glTF file, or of the JSON chunk of a GLB file (already checked by the reader)."""
+    if not binary:
+        return data
+    size = struct.unpack_from("<I", data, 12)[0]
+    return data[20:20 + size]
 
 
 def _view(buffers: list[bytearray], block: _Block) -> np.ndarray:
