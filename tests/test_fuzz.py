@@ -123,6 +123,24 @@ def check_load(path: Path, **kwargs) -> Mesh | MeshFormatError | InvalidMeshErro
     return outcome
 
 
+def check_write_back(mesh: Mesh, path: Path) -> None:
+    """A mesh that kept its source file is written back in its format with moved positions, and
+    reads back as exactly those positions (float32 in glTF) and the same triangles."""
+    lossy = path.suffix.lower() in (".glb", ".gltf")
+    moved = mesh.with_vertices(mesh.vertices * (1 + 2.0**-20))
+    out = path.with_name("written-" + path.name)
+    try:
+        save(moved, out, allow_lossy=lossy)
+    except MeshFormatError as exc:  # only float32 can refuse positions it cannot hold
+        assert lossy and "float32 range" in str(exc), str(exc)
+        return
+    again = load(out)
+    expected = moved.vertices.astype(np.float32).astype(np.float64) if lossy else moved.vertices
+    assert np.array_equal(again.vertices, expected), path.name
+    assert np.array_equal(again.faces, mesh.faces), path.name
+    out.unlink()
+
+
 def expect_error(path: Path, kind: type, fragment: str, **kwargs) -> Exception:
     outcome = check_load(path, **kwargs)
     assert isinstance(outcome, kind), f"{path.name}: expected {kind.__name__}, got {outcome!r}"
@@ -175,6 +193,24 @@ def _ply_mixed_lists(mesh: Mesh) -> bytes:
     return header + body
 
 
+def _ply_properties(mesh: Mesh) -> bytes:
+    """Binary PLY of float positions, normals and colours: written back widened to double."""
+    n, m = mesh.n_vertices, mesh.n_faces
+    header = (
+        "ply\nformat binary_little_endian 1.0\ncomment an asset\n"
+        f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\n"
+        "property float ny\nproperty float nz\nproperty uchar red\nproperty uchar green\n"
+        f"element face {m}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
+    fields = [(a, "<f4") for a in ("x", "y", "z", "nx", "ny", "nz")] + [("r", "u1"), ("g", "u1")]
+    vertex = np.zeros(n, dtype=fields)
+    vertex["x"], vertex["y"], vertex["z"] = mesh.vertices.T
+    vertex["nz"], vertex["r"] = 1.0, np.arange(n) % 256
+    face = np.zeros(m, dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    face["n"], face["i"] = 3, mesh.faces
+    return header + vertex.tobytes() + face.tobytes()
+
+
 def _stl_ascii(mesh: Mesh) -> bytes:
     lines = ["solid fuzz"]
     for face in mesh.faces:
@@ -211,6 +247,24 @@ HAND_WRITTEN = {
         b"property list uchar int vertex_indices\nend_header\n"
         b"0 0 0 1\n1 0 0 2\n0 1 0 3\n1 1 1 4\n3 0 1 2\n4 0 1 3 2\n"
     ),
+    # what an asset holds besides positions, kept and written back (meshmark.io.source)
+    "asset.obj": (
+        b"# textured, with normals\nmtllib a.mtl\no box\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 1\n"
+        b"vt 0 0\nvt 1 0\nvt 1 1\nvn 0 0 -1\nvn 0 0.7 0.7\ng base\nusemtl red\ns 1\n"
+        b"f 1/1/1 4/3/1 3/2/1 2/1/1\nusemtl blue\nf 1/1/2 2/2/2 5/3/2\nf 2/1/2 3/2/2 5/3/-1\n"
+        b"f 3//2 4//2 5//2\nf 4/1 1/2 5/3\n"
+    ),
+    "normals.off": (
+        b"CNOFF\n# normals and colours\n5 4 0\n0 0 0 0 0 -1 255 0 0 255\n1 0 0 0 0 -1 0 255 0 255\n"
+        b"1 1 0 0 0 -1 0 0 255 255\n0 1 0 0 0 -1 9 9 9 255\n0.5 0.5 1 0 0 1 1 1 1 255\n"
+        b"4 0 3 2 1 10 20 30\n3 0 1 4\n3 1 2 4 0.1 0.2 0.3 1.0\n3 2 3 4\n"
+    ),
+    "props.ply": (
+        b"ply\nformat ascii 1.0\ncomment a scan\nelement vertex 4\nproperty float nx\nproperty double x\n"
+        b"property double y\nproperty double z\nproperty float ny\nproperty float nz\nproperty uchar red\n"
+        b"element face 2\nproperty list uchar int vertex_indices\nproperty int flags\nend_header\n"
+        b"0 0 0 0 0 1 7\n0 1 0 0 0 1 8\n0 0 1 0 0 1 9\n0 1 1 1 0.6 0.8 10\n3 0 1 2 5\n3 1 3 2 6\n"
+    ),
 }
 
 
@@ -230,6 +284,9 @@ def _build_seeds() -> dict[str, bytes]:
         "bunny.off.gz": _written(bunny, "m.off.gz"),
         "bunny.obj.gz": _written(bunny, "m.obj.gz"),
         "bunny.ply.gz": _written(bunny, "m.ply.gz"),
+        "bunny.glb": _written(bunny, "m.glb", allow_lossy=True),
+        "bunny.gltf": _written(bunny, "m.gltf", allow_lossy=True),
+        "props-le.ply": _ply_properties(bunny),
         **HAND_WRITTEN,
     }
     sphere = shipped.path("sphere").read_bytes()  # a real file as shipped (36 kB)
@@ -245,10 +302,11 @@ def _build_seeds() -> dict[str, bytes]:
 SEEDS = _build_seeds()
 # Fuzz targets: a family of formats, each with its seeds (file name decides the reader).
 TARGETS: dict[str, list[str]] = {
-    "off": ["bunny.off", "polygons.off", "counts-inline.off", "bunny-truncated.off"],
-    "obj": ["bunny.obj", "statements.obj", "sphere.obj"],
-    "ply-ascii": ["bunny-ascii.ply", "points.ply"],
-    "ply-binary-le": ["bunny-le.ply", "bunny-le32.ply", "mixed-le.ply"],
+    "off": ["bunny.off", "polygons.off", "counts-inline.off", "bunny-truncated.off", "normals.off"],
+    "obj": ["bunny.obj", "statements.obj", "sphere.obj", "asset.obj"],
+    "ply-ascii": ["bunny-ascii.ply", "points.ply", "props.ply"],
+    "ply-binary-le": ["bunny-le.ply", "bunny-le32.ply", "mixed-le.ply", "props-le.ply"],
+    "gltf": ["bunny.glb", "bunny.gltf"],
     "ply-binary-be": ["bunny-be.ply"],
     "stl-ascii": ["bunny-ascii.stl"],
     "stl-binary": ["bunny-binary.stl", "solid-header.stl"],
@@ -268,6 +326,9 @@ def test_every_seed_loads_as_a_mesh(tmp_path):
             continue
         assert isinstance(outcome, Mesh), (name, outcome)
         assert outcome.n_faces >= 2, name
+        if name.endswith((".obj", ".off", ".ply", ".glb", ".gltf", ".obj.gz", ".ply.gz")):
+            assert outcome.source is not None, (name, outcome.notes)  # its other content can be kept
+            check_write_back(outcome, path)
     assert {n for names in TARGETS.values() for n in names} <= set(SEEDS)
 
 
@@ -367,7 +428,9 @@ def test_fuzzed_files_load_or_fail_cleanly(target, data):
     path = _FUZZ_DIR / f"{target}-{seed_name}"
     path.write_bytes(content)
     TRIED[target] += 1
-    check_load(path)
+    outcome = check_load(path)
+    if isinstance(outcome, Mesh) and outcome.source is not None:
+        check_write_back(outcome, path)
 
 
 @FUZZ_SETTINGS
@@ -709,14 +772,15 @@ def test_limits_apply_to_every_format(tmp_path):
     """A 24-triangle patch is refused in every format by max_vertices, max_faces and max_bytes."""
     for name in ("bunny.off", "bunny.obj", "bunny-ascii.ply", "bunny-le.ply", "bunny-be.ply",
                  "bunny-binary.stl", "bunny-ascii.stl", "bunny.npz", "bunny.off.gz", "bunny.ply.gz",
-                 "bunny-binary.stl.gz"):
+                 "bunny-binary.stl.gz", "bunny.glb", "bunny.gltf", "asset.obj", "props-le.ply"):
         path = _write(tmp_path / name, SEEDS[name])
         mesh = check_load(path)
         assert isinstance(mesh, Mesh)
-        error = expect_error(path, MeshLimitError, "max_faces=10", max_faces=10)
+        faces, vertices = min(10, mesh.n_faces - 1), min(5, mesh.n_vertices - 1)
+        error = expect_error(path, MeshLimitError, f"max_faces={faces}", max_faces=faces)
         assert isinstance(error, LimitExceededError)
         if not name.endswith(".stl") and not name.endswith(".stl.gz"):  # STL: counts triangles only
-            expect_error(path, MeshLimitError, "max_vertices=5", max_vertices=5)
+            expect_error(path, MeshLimitError, f"max_vertices={vertices}", max_vertices=vertices)
         expect_error(path, MeshLimitError, "max_bytes=100", max_bytes=100)
 
 

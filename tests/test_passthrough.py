@@ -254,7 +254,8 @@ def test_unreferenced_vertices_and_another_format(tmp_path):
     mesh = load(path)
     assert mesh.n_vertices == 3 and mesh.source.rows.tolist() == [0, 2, 3]
     save(mesh.with_vertices(mesh.vertices + 0.5), tmp_path / "u.obj")
-    assert (tmp_path / "u.obj").read_text() == "v 0.5 0.5 0.5\nv 9 9 9\nv 1.5 0.5 0.5\nv 0.5 1.5 0.5\nvt 0 0\nf 1/1 3/1 4/1\n"
+    expected = "v 0.5 0.5 0.5\nv 9 9 9\nv 1.5 0.5 0.5\nv 0.5 1.5 0.5\nvt 0 0\nf 1/1 3/1 4/1\n"
+    assert (tmp_path / "u.obj").read_text() == expected  # the unreferenced vertex as read
     warnings = save(mesh, tmp_path / "u.ply")
     assert len(warnings) == 1 and "texture coordinates (vt)" in warnings[0]
     bare = load(path, keep_source=False)
@@ -298,7 +299,8 @@ def test_glb_is_refused_without_allow_lossy_and_keeps_materials_and_uvs(textured
     assert len(warnings) == 1 and "float32 (GLB)" in warnings[0]
     document, blob = _glb_parts(textured_glb)
     document_after, blob_after = _glb_parts(tmp_path / "m.glb")
-    assert document_after["materials"] == document["materials"] and document_after["images"] == document["images"]
+    for part in ("materials", "images", "textures", "samplers"):
+        assert document_after.get(part) == document.get(part), part
     position = document["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
     view = document["bufferViews"][document["accessors"][position]["bufferView"]]
     start, end = view.get("byteOffset", 0), view.get("byteOffset", 0) + view["byteLength"]
@@ -397,7 +399,8 @@ def test_open3d_converters_with_open3d_present(monkeypatch):
     ("trimesh", lambda m: Mesh.from_trimesh(object()), "pip install 'meshmark[trimesh]'"),
     ("open3d", lambda m: m.to_open3d(), "pip install open3d"),
     ("open3d", lambda m: Mesh.from_open3d(object()), "pip install open3d"),
-    ("pygltflib", lambda m: save(m, "/tmp/never-written.glb", allow_lossy=True), "pip install 'meshmark[gltf]'"),
+    ("pygltflib", lambda m: save(m, "/tmp/never-written.glb", allow_lossy=True),
+     "pip install 'meshmark[gltf]'"),
 ], ids=["to_trimesh", "from_trimesh", "to_open3d", "from_open3d", "glb"])
 def test_a_missing_package_is_one_line_naming_it(monkeypatch, module, call, install):
     monkeypatch.setitem(sys.modules, module, None)  # import fails as if not installed

@@ -126,8 +126,9 @@ def _document(data: bytes, binary: bool, read_sibling: Callable[[str], bytes] | 
 
 
 def _accessor(gltf, buffers: list[bytes], index: Any, want: str, kinds: tuple[str, ...], what: str,
-              limit: int, limit_name: str) -> tuple[np.ndarray, _Block]:
-    """The values of an accessor (count × width, its own dtype) and where they sit."""
+              check: Callable[[int], None]) -> tuple[np.ndarray, _Block]:
+    """The values of an accessor (count × width, its own dtype) and where they sit; ``check`` sees
+    the declared count before anything is allocated."""
     accessors = gltf.accessors or []
     if not isinstance(index, int) or not 0 <= index < len(accessors):
         raise _FileProblem(f"{what} refers to accessor {index!r}, but the file has {len(accessors)}")
@@ -141,7 +142,9 @@ def _accessor(gltf, buffers: list[bytes], index: Any, want: str, kinds: tuple[st
     count = acc.count
     if not isinstance(count, int):
         raise _FileProblem(f"{what}: accessor {index} has no count")
-    _check_count(count, limit, f"{what} items", limit_name, f"accessor {index} declares")
+    if count < 0:
+        raise _FileProblem(f"{what}: accessor {index} declares a negative count")
+    check(count)
     views = gltf.bufferViews or []
     if not isinstance(acc.bufferView, int) or not 0 <= acc.bufferView < len(views):
         raise _FileProblem(f"{what}: accessor {index} has no valid bufferView")
@@ -199,25 +202,36 @@ def _parse_gltf(data: bytes, limits: Limits, binary: bool, read_sibling: Callabl
             attributes |= {k for k, v in vars(primitive.attributes).items() if v is not None}
             block = blocks.get(position)
             if block is None:
+                def vertex_limit(count: int, rows: int = rows) -> None:
+                    _check_count(rows + count, limits.max_vertices, "vertices", "max_vertices",
+                                 "the file has")
+
                 values, block = _accessor(gltf, buffers, position, "VEC3", ("f4",), f"{where} POSITION",
-                                          limits.max_vertices - rows, "max_vertices")
+                                          vertex_limit)
                 block = _Block(block.accessor, rows, block.count, block.buffer, block.offset, block.stride)
                 blocks[position] = block
                 positions.append(values.astype(np.float64))
                 rows += block.count
                 normal = getattr(primitive.attributes, "NORMAL", None)
                 if normal is not None:
+                    def as_many(count: int, expected: int = block.count, where: str = where) -> None:
+                        if count != expected:
+                            raise _FileProblem(f"{where}: {count} normals for {expected} positions")
+
                     values, found = _accessor(gltf, buffers, normal, "VEC3", ("f4",), f"{where} NORMAL",
-                                              block.count, "the POSITION count")
-                    if found.count == block.count:
-                        normal_blocks[normal] = _Block(normal, block.row, found.count, found.buffer,
-                                                       found.offset, found.stride)
-                        normal_parts.append((block.row, values.astype(np.float64)))
+                                              as_many)
+                    normal_blocks[normal] = _Block(normal, block.row, found.count, found.buffer,
+                                                   found.offset, found.stride)
+                    normal_parts.append((block.row, values.astype(np.float64)))
             if primitive.indices is None:
                 indices = np.arange(block.count, dtype=np.int64)
             else:
+                def face_limit(count: int, mode: int = mode, faces: int = faces) -> None:
+                    made = count // 3 if mode == 4 else max(count - 2, 0)
+                    _check_count(faces + made, limits.max_faces, "triangles", "max_faces", "the file has")
+
                 values, _ = _accessor(gltf, buffers, primitive.indices, "SCALAR", ("u1", "u2", "u4"),
-                                      f"{where} indices", 3 * max(limits.max_faces, 1), "3 × max_faces")
+                                      f"{where} indices", face_limit)
                 indices = values.reshape(-1).astype(np.int64)
                 if indices.size and indices.max() >= block.count:
                     raise _FileProblem(f"{where} refers to vertex {int(indices.max())}, but its POSITION "
