@@ -22,9 +22,11 @@ returns their paths (``results/smoke/figures/roc-bunny-small-simplify-wrong-orig
 from __future__ import annotations
 
 import contextlib
+import functools
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -89,6 +91,16 @@ def _style() -> Iterator[None]:
 
     with matplotlib.rc_context(STYLE):
         yield
+
+
+def _styled(function: Callable) -> Callable:
+    """Draw and save in :data:`STYLE` (the PDF font type is read when the file is written)."""
+    @functools.wraps(function)
+    def styled(*args: Any, **kwargs: Any) -> Any:
+        with _style():
+            return function(*args, **kwargs)
+
+    return styled
 
 
 def _curve_label(part: pd.DataFrame, settings_vary: bool, levels_vary: bool) -> str:
@@ -172,6 +184,7 @@ def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]
     return drawn
 
 
+@_styled
 def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMATS,
              composite: bool = False) -> list[str]:
     """ROC figures, one per mesh × attack × wrong-key kind × score (and the composites if asked)."""
@@ -205,6 +218,7 @@ def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMA
     return paths
 
 
+@_styled
 def draw_histograms(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMATS) -> list[str]:
     """Histograms of the paper's ratio per key kind, one panel per setting × level."""
     from matplotlib.ticker import MaxNLocator
@@ -248,6 +262,7 @@ def draw_histograms(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] 
     return paths
 
 
+@_styled
 def draw_eer_by_level(table: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMATS) -> list[str]:
     """EER against attack level, one curve per scheme setting, one panel per attack.
 
@@ -257,12 +272,21 @@ def draw_eer_by_level(table: pd.DataFrame, out_dir: Path, formats: Sequence[str]
     not drawn as if measured there: it is an open downward triangle on the floor, a bound, and
     the legend says so.  Written only when the run has more than one setting.
     """
+    if table["setting"].nunique() < 2:
+        return []
+    fig = eer_by_level_figure(table)
+    paths = _save(fig, out_dir / "eer-by-level", formats)
+    _pyplot().close(fig)
+    return paths
+
+
+@_styled
+def eer_by_level_figure(table: pd.DataFrame):
+    """The figure of :func:`draw_eer_by_level` (a matplotlib Figure), not saved."""
     from matplotlib.lines import Line2D
 
     from .tables import compare_settings
 
-    if table["setting"].nunique() < 2:
-        return []
     plt = _pyplot()
     eer, _ = compare_settings(table)
     settings = list(dict.fromkeys(table["setting"]))
@@ -304,9 +328,7 @@ def draw_eer_by_level(table: pd.DataFrame, out_dir: Path, formats: Sequence[str]
                               label=f"below {FLOOR:.0e}: drawn at the floor, a bound"))
     fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)))
     fig.suptitle("EER against attack level (median over meshes)")
-    paths = _save(fig, out_dir / "eer-by-level", formats)
-    plt.close(fig)
-    return paths
+    return fig
 
 
 def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame | None = None,
