@@ -153,7 +153,8 @@ def test_a_fully_separated_level_is_marked_on_the_roc():
         plots._roc_panel(ax, [pd.DataFrame(rows)], "wrong-original", "raw_score", "t", ["a 0"])
     texts = [t.get_text() for t in ax.get_legend().get_texts()]
     assert any("(separated)" in t for t in texts) and any("separated: $P_{fa} < 1/n_0$" in t for t in texts)
-    bound = [line for line in ax.get_lines() if line.get_marker() == "o" and line.get_markerfacecolor() == "none"]
+    bound = [line for line in ax.get_lines()
+             if line.get_marker() == "o" and line.get_markerfacecolor() == "none"]
     assert bound and np.allclose(bound[0].get_xydata(), [[1 / 40, 1 / 30]])
     plt.close(fig)
 
