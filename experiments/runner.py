@@ -288,7 +288,7 @@ def _now() -> str:
 def _versions() -> dict[str, str]:
     out = {"python": sys.version.split()[0]}
     for package in ("meshmark", "numpy", "scipy", "pandas", "pyarrow", "fast-simplification",
-                    "pymeshlab", "trimesh", "matplotlib", "pydantic", "dask", "distributed"):
+                    "pymeshlab", "trimesh", "pygltflib", "matplotlib", "pydantic", "dask", "distributed"):
         try:
             out[package] = metadata.version(package)
         except metadata.PackageNotFoundError:

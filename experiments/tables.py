@@ -179,7 +179,13 @@ def format_gauss(value: float) -> str:
 
 
 def format_rate(value: float) -> str:
-    """A rate such as P_fr: exactly 0 and 1 as such, else three significant digits."""
+    """A rate such as P_fr: exactly 0 and 1 as such, else three significant digits.
+
+    Examples
+    --------
+    >>> format_rate(0.0), format_rate(0.123456), format_rate(float("nan"))
+    ('0', '0.123', '—')
+    """
     if value is None or not np.isfinite(value):
         return "—"
     return f"{value:g}" if value in (0.0, 1.0) else f"{value:.3g}"

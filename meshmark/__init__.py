@@ -85,14 +85,15 @@ def detect(
 
 
 def load(path, **kwargs: Any) -> Mesh:
-    """Load a mesh file (OFF, OBJ, PLY, STL, npz); see :func:`meshmark.io.load`."""
+    """Load a mesh file (OFF, OBJ, PLY, STL, npz, glTF, GLB); see :func:`meshmark.io.load`."""
     from .io import load as _load
 
     return _load(path, **kwargs)
 
 
 def save(mesh: Mesh, path, **kwargs: Any) -> list[str]:
-    """Save a mesh losslessly (float64); see :func:`meshmark.io.save`."""
+    """Save a mesh losslessly (float64), as the file it was read from if in its format; see
+    :func:`meshmark.io.save`."""
     from .io import save as _save
 
     return _save(mesh, path, **kwargs)

@@ -18,6 +18,12 @@ from .mesh import Mesh
 def from_trimesh(mesh: Any, name: str | None = None) -> Mesh:
     """A :class:`Mesh` of a ``trimesh.Trimesh`` (positions as float64, vertex order kept).
 
+    Examples
+    --------
+    >>> import trimesh
+    >>> from_trimesh(trimesh.creation.icosahedron()).n_vertices
+    12
+
     Raises
     ------
     MissingExtraError
@@ -34,7 +40,14 @@ def from_trimesh(mesh: Any, name: str | None = None) -> Mesh:
 
 
 def to_trimesh(mesh: Mesh) -> Any:
-    """A ``trimesh.Trimesh`` of ``mesh`` (``process=False``: no vertex merged or moved)."""
+    """A ``trimesh.Trimesh`` of ``mesh`` (``process=False``: no vertex merged or moved).
+
+    Examples
+    --------
+    >>> import meshmark
+    >>> to_trimesh(meshmark.data.load("bunny-small")).vertices.shape
+    (3485, 3)
+    """
     trimesh = require("trimesh", "Mesh.to_trimesh")
     return trimesh.Trimesh(vertices=mesh.vertices.copy(), faces=mesh.faces.copy(), process=False)
 

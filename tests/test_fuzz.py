@@ -158,21 +158,40 @@ def _patch(mesh: Mesh, n_faces: int) -> Mesh:
     return Mesh(mesh.vertices[used], inverse.reshape(-1, 3), name=f"{mesh.name}-patch")
 
 
-def _ply_big_endian(mesh: Mesh) -> bytes:
-    """Binary big-endian PLY with mixed property types, extra properties and an extra element."""
+_PLY_TYPE_NAMES = {"f8": "double", "f4": "float", "u1": "uchar", "u2": "ushort", "i4": "int"}
+
+
+def _ply_binary(mesh: Mesh, order: str, vertex: list[tuple[str, str]], face: list[tuple[str, str]],
+                more: str = "", tail: bytes = b"") -> bytes:
+    """Binary PLY of ``mesh`` with the given vertex and face properties, more header and body after."""
     n, m = mesh.n_vertices, mesh.n_faces
     header = (
-        "ply\nformat binary_big_endian 1.0\ncomment hand-written for the fuzz suite\n"
-        f"element vertex {n}\nproperty double x\nproperty float nx\nproperty double y\n"
-        "property double z\nproperty uchar red\n"
-        f"element face {m}\nproperty list uchar int vertex_indices\nproperty ushort flags\n"
-        "element edge 1\nproperty int vertex1\nproperty int vertex2\nend_header\n"
+        f"ply\nformat binary_{'big' if order == '>' else 'little'}_endian 1.0\ncomment for the fuzz suite\n"
+        f"element vertex {n}\n" + "".join(f"property {_PLY_TYPE_NAMES[t]} {name}\n" for name, t in vertex)
+        + f"element face {m}\nproperty list uchar int vertex_indices\n"
+        + "".join(f"property {_PLY_TYPE_NAMES[t]} {name}\n" for name, t in face) + more + "end_header\n"
     ).encode()
-    vertex = np.zeros(n, dtype=[("x", ">f8"), ("nx", ">f4"), ("y", ">f8"), ("z", ">f8"), ("red", "u1")])
-    vertex["x"], vertex["y"], vertex["z"] = mesh.vertices.T
-    face = np.zeros(m, dtype=[("n", "u1"), ("i", ">i4", (3,)), ("flags", ">u2")])
-    face["n"], face["i"] = 3, mesh.faces
-    return header + vertex.tobytes() + face.tobytes() + struct.pack(">ii", 0, 1)
+    table = np.zeros(n, dtype=[(name, order + t) for name, t in vertex])
+    table["x"], table["y"], table["z"] = mesh.vertices.T
+    for name, value in (("nz", 1.0), ("red", np.arange(n) % 256)):
+        if name in table.dtype.names:
+            table[name] = value
+    faces = np.zeros(m, dtype=[("n", "u1"), ("i", order + "i4", (3,))] + [(k, order + t) for k, t in face])
+    faces["n"], faces["i"] = 3, mesh.faces
+    return header + table.tobytes() + faces.tobytes() + tail
+
+
+def _ply_big_endian(mesh: Mesh) -> bytes:
+    """Binary big-endian PLY with mixed property types, extra properties and an extra element."""
+    return _ply_binary(mesh, ">", [("x", "f8"), ("nx", "f4"), ("y", "f8"), ("z", "f8"), ("red", "u1")],
+                       [("flags", "u2")], "element edge 1\nproperty int vertex1\nproperty int vertex2\n",
+                       struct.pack(">ii", 0, 1))
+
+
+def _ply_properties(mesh: Mesh) -> bytes:
+    """Binary PLY of float positions, normals and colours: written back widened to double."""
+    return _ply_binary(mesh, "<", [(a, "f4") for a in ("x", "y", "z", "nx", "ny", "nz")]
+                       + [("red", "u1"), ("green", "u1")], [])
 
 
 def _ply_mixed_lists(mesh: Mesh) -> bytes:
@@ -191,24 +210,6 @@ def _ply_mixed_lists(mesh: Mesh) -> bytes:
         "element tristrips 1\nproperty list int int vertex_indices\nend_header\n"
     ).encode()
     return header + body
-
-
-def _ply_properties(mesh: Mesh) -> bytes:
-    """Binary PLY of float positions, normals and colours: written back widened to double."""
-    n, m = mesh.n_vertices, mesh.n_faces
-    header = (
-        "ply\nformat binary_little_endian 1.0\ncomment an asset\n"
-        f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\n"
-        "property float ny\nproperty float nz\nproperty uchar red\nproperty uchar green\n"
-        f"element face {m}\nproperty list uchar int vertex_indices\nend_header\n"
-    ).encode()
-    fields = [(a, "<f4") for a in ("x", "y", "z", "nx", "ny", "nz")] + [("r", "u1"), ("g", "u1")]
-    vertex = np.zeros(n, dtype=fields)
-    vertex["x"], vertex["y"], vertex["z"] = mesh.vertices.T
-    vertex["nz"], vertex["r"] = 1.0, np.arange(n) % 256
-    face = np.zeros(m, dtype=[("n", "u1"), ("i", "<i4", (3,))])
-    face["n"], face["i"] = 3, mesh.faces
-    return header + vertex.tobytes() + face.tobytes()
 
 
 def _stl_ascii(mesh: Mesh) -> bytes:

@@ -90,6 +90,12 @@ def token_spans(data: bytes | memoryview, comments: bool = False,
     """Byte offsets (start, end) of every whitespace-separated token, and the line of each.
 
     With ``comments`` a ``#`` and the rest of its line count as whitespace (OFF).
+
+    Examples
+    --------
+    >>> starts, ends, lines = token_spans(b"OFF # c\\n3 1 0\\n", comments=True)
+    >>> starts.tolist(), ends.tolist(), lines.tolist()
+    ([0, 8, 10, 12], [3, 9, 11, 13], [0, 1, 1, 1])
     """
     codes = np.frombuffer(data, dtype=np.uint8)
     space = _WHITESPACE[codes]
@@ -118,7 +124,13 @@ def parse_tokens(data: bytes | memoryview, starts: np.ndarray, ends: np.ndarray)
 
 def splice(data: bytes, spans: np.ndarray, texts: list[bytes]) -> bytes:
     """``data`` with each byte range ``spans[k] = (start, end)`` (sorted, disjoint) replaced by
-    ``texts[k]``."""
+    ``texts[k]``.
+
+    Examples
+    --------
+    >>> splice(b"v 1 2 3", np.array([[2, 3], [6, 7]]), [b"1.5", b"3.25"])
+    b'v 1.5 2 3.25'
+    """
     if not texts:
         return data
     pieces: list[bytes] = []
