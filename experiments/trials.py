@@ -75,7 +75,7 @@ def load_mesh(path: str) -> Mesh:
     if mesh is None:
         from meshmark.io import load
 
-        mesh = load(path)
+        mesh = load(path, keep_source=False)  # the schemes read positions and triangles only
         _MESH_CACHE[path] = mesh
     return mesh
 

@@ -408,3 +408,11 @@ def test_a_missing_package_is_one_line_naming_it(monkeypatch, module, call, inst
         call(Mesh(np.eye(3), np.array([[0, 1, 2]])))
     message = str(caught.value)
     assert f"needs {module}, which is not installed: {install}" in message and "\n" not in message
+
+
+def test_positions_changed_in_place_are_written(tmp_path):
+    mesh = load(data.path("spot"))
+    vertices = mesh.vertices  # the mesh's own array, changed in place
+    vertices[0] += 0.25
+    save(mesh.with_vertices(vertices), tmp_path / "moved.obj")
+    assert np.array_equal(load(tmp_path / "moved.obj").vertices[0], vertices[0])

@@ -482,8 +482,10 @@ def _finish(vertices: np.ndarray, faces: np.ndarray, notes: list[str], name: str
     source = None
     if original is not None:
         fmt, data, layout, kept = original
+        positions = positions.copy()  # a caller may change mesh.vertices in place: what was read stays
+        positions.flags.writeable = False
         source = SourceFile(fmt, data, np.flatnonzero(keep), positions, layout, kept,
-                            getattr(layout, "n_normals", 0), faces)
+                            getattr(layout, "n_normals", 0), faces.copy())
     return Mesh(vertices, faces, name=name, notes=tuple(notes), source=source)
 
 
