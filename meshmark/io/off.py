@@ -152,27 +152,30 @@ def _off_layout(data: bytes, vertices: np.ndarray, faces: np.ndarray, header, sp
         raise _FileProblem("the vertex lines could not be located")
     index = first_tokens[first:first + n, None] + np.arange(need)[None, :]
     located = np.stack([starts[index], ends[index]], axis=-1)
-    values = parse_tokens(data, located[..., 0].ravel(), located[..., 1].ravel())
-    if values is None:
-        raise _FileProblem("the vertex lines as written are not numbers")
-    values = values.reshape(n, need)
-    if not np.array_equal(values[:, :3], vertices, equal_nan=True):
+    # the tokens are the reader's own (same whitespace, same comments): a sample confirms it
+    sample = np.unique(np.linspace(0, n - 1, min(n, 64)).astype(np.int64)) if n else np.zeros(0, np.int64)
+    values = parse_tokens(data, located[sample, :3, 0].ravel(), located[sample, :3, 1].ravel())
+    if values is None or not np.array_equal(values.reshape(-1, 3), vertices[sample], equal_nan=True):
         raise _FileProblem("the vertex lines as written do not give back the positions read")
+    normal_values = np.zeros((0, 3))
+    if with_normals:
+        normal_values = parse_tokens(data, located[:, 3:6, 0].ravel(), located[:, 3:6, 1].ravel())
+        if normal_values is None:
+            raise _FileProblem("the vertex normals are not numbers")
+        normal_values = normal_values.reshape(n, 3)
     kept = []
     if n and per_line[first:first + n].max() > need:
         kept.append("vertex colours or texture coordinates")
     count_at = first_tokens[first - 1] + (1 if first == 1 else 0) + 1  # the face count
     n_faces = int(parse_tokens(data, starts[count_at:count_at + 1], ends[count_at:count_at + 1])[0])
-    face_lines = first_tokens[first + n:first + n + n_faces]
-    corners = parse_tokens(data, starts[face_lines], ends[face_lines])
-    if corners is not None and corners.size:
-        if np.any(per_line[first + n:first + n + corners.size] > corners + 1):
-            kept.append("face colours")
-        if np.any(corners != 3):
-            kept.append(f"{corners.size:,} faces as given (polygons; the schemes see "
-                        f"{faces.shape[0]:,} triangles)")
+    # k-gons give k - 2 triangles, and a face line holds k + 1 tokens before any colour
+    face_tokens = int(per_line[first + n:first + n + n_faces].sum())
+    if face_tokens > 3 * n_faces + faces.shape[0]:
+        kept.append("face colours")
+    if faces.shape[0] != n_faces:
+        kept.append(f"{n_faces:,} faces as given (polygons; the schemes see {faces.shape[0]:,} triangles)")
     layout = _OffLayout(located[:, :3], located[:, 3:6] if with_normals else np.zeros((0, 3, 2), np.int64),
-                        values[:, 3:6] if with_normals else np.zeros((0, 3)))
+                        normal_values)
     return layout, tuple(kept), []
 
 

@@ -439,7 +439,9 @@ def _source_parts(fmt: str, data: bytes, vertices: np.ndarray, faces: np.ndarray
     positions and triangles."""
     try:
         layout, kept, more = _LAYOUTS[fmt](data, vertices, faces, header, spans)
-    except _FileProblem as problem:
+    except MeshmarkError:
+        raise  # a missing package
+    except Exception as problem:  # noqa: BLE001 - the mesh was read: never refuse it for this
         notes.append(f"written back as positions and triangles only ({_one_line(str(problem))[:200]})")
         return None
     notes += more

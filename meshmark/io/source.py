@@ -89,7 +89,8 @@ def token_spans(data: bytes | memoryview, comments: bool = False,
                 line_break: int = ord("\n")) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Byte offsets (start, end) of every whitespace-separated token, and the line of each.
 
-    With ``comments`` a ``#`` and the rest of its line count as whitespace (OFF).
+    With ``comments`` a ``#`` and what follows it up to a line end (``\\r`` or ``\\n``, as the OFF
+    reader strips comments) count as whitespace.
 
     Examples
     --------
@@ -102,7 +103,8 @@ def token_spans(data: bytes | memoryview, comments: bool = False,
     if comments and codes.size:
         index = np.arange(codes.size)
         last_hash = np.maximum.accumulate(np.where(codes == ord("#"), index, -1))
-        last_break = np.maximum.accumulate(np.where(codes == line_break, index, -1))
+        ends_comment = (codes == ord("\n")) | (codes == ord("\r"))
+        last_break = np.maximum.accumulate(np.where(ends_comment, index, -1))
         space = space | (last_hash > last_break)
     solid = ~space
     edges = np.diff(np.r_[False, solid, False].astype(np.int8))
