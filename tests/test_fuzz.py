@@ -513,6 +513,36 @@ def _ply_header(fmt: str = "ascii", nv: object = 3, nf: object = 1) -> bytes:
 
 
 TRIANGLE_FLOATS = struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
+_DATA = "data:application/octet-stream;base64,"
+
+
+def _gltf(count: int = 3, indices: int | None = None, uri: str | None = None, sparse: bool = False) -> bytes:
+    """A one-triangle glTF (its buffer a data URI) whose accessors may lie."""
+    import base64
+    import json
+
+    blob = struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
+    accessor = {"bufferView": 0, "componentType": 5126, "count": count, "type": "VEC3"}
+    if sparse:
+        accessor["sparse"] = {"count": 1, "indices": {"bufferView": 0, "componentType": 5125},
+                              "values": {"bufferView": 0}}
+    document = {
+        "asset": {"version": "2.0"}, "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "accessors": [accessor], "bufferViews": [{"buffer": 0, "byteLength": len(blob)}],
+        "buffers": [{"byteLength": len(blob), "uri": uri or _DATA + base64.b64encode(blob).decode()}],
+    }
+    if indices is not None:
+        document["accessors"].append({"bufferView": 0, "componentType": 5125, "count": indices,
+                                      "type": "SCALAR"})
+        document["meshes"][0]["primitives"][0]["indices"] = 1
+    return json.dumps(document).encode()
+
+
+def _glb_file(text: bytes) -> bytes:
+    text += b" " * (-len(text) % 4)
+    return b"glTF" + struct.pack("<II", 2, 20 + len(text)) + struct.pack("<I", len(text)) + b"JSON" + text
+
+
 NASTIES: list[tuple[str, bytes, type, str]] = [
     # (file name, content, expected error type, regex the message must contain)
     ("claims-1e12.ply", _ply_header(nv=10**12) + b"0 0 0\n", MeshLimitError, "max_vertices"),
@@ -580,6 +610,17 @@ NASTIES: list[tuple[str, bytes, type, str]] = [
      MeshFormatError, "gzip"),
     ("npy-not-npz.npz", b"\x93NUMPY\x01\x00" + b" " * 20, MeshFormatError, "single .npy"),
     ("not-a-zip.npz", b"PK\x03\x04 this is not a zip", MeshFormatError, "not a valid .npz"),
+    ("claims-1e12.gltf", _gltf(count=10**12), MeshLimitError, "max_vertices"),
+    ("indices-1e12.gltf", _gltf(indices=10**12), MeshLimitError, "max_faces"),
+    ("past-the-view.gltf", _gltf(count=100), MeshFormatError, "needs 1,200 bytes of a bufferView of 36"),
+    ("parent-dir.gltf", _gltf(uri="../../etc/passwd"), MeshFormatError, "only a file beside the glTF file"),
+    ("url.gltf", _gltf(uri="http://example.org/a.bin"), MeshFormatError, "no directory, no URL"),
+    ("sparse.gltf", _gltf(sparse=True), MeshFormatError, "sparse accessors are not supported"),
+    ("list.gltf", b"[1, 2, 3]", MeshFormatError, "not a glTF 2.0 document"),
+    ("nested.gltf", b"[" * 100_000, MeshFormatError, "the glTF JSON is invalid"),
+    ("truncated.glb", _glb_file(_gltf())[:-30], MeshFormatError, "runs past the end of the file: truncated"),
+    ("bin-first.glb", b"glTF" + struct.pack("<III", 2, 32, 12) + b"BIN\x00" + b"\0" * 12, MeshFormatError,
+     "does not start with a JSON chunk"),
 ]
 
 
