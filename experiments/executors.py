@@ -140,7 +140,8 @@ def check_cluster(client, log: Callable[[str], None] | None = print) -> int:
         for package, version in mine.items():
             if package in theirs and theirs[package] != version:
                 raise ConfigError(
-                    f"dask worker {address} has {package} {theirs[package]}, this client {version}; "
+                    f"dask worker {address} has {package} {theirs[package] or 'not installed'}, this "
+                    f"client {version or 'not installed'}; "
                     "install the same versions on every worker (the rows depend on them)"
                 )
     if log is not None:
