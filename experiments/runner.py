@@ -22,8 +22,8 @@ trial table is identical to that of an uninterrupted run.  Every trial is comput
 its own seeds, so the rows do not depend on the executor or the number of workers.
 
 Outputs in ``results/<name>/``: ``trials.parquet`` and ``trials.csv`` (one row per
-trial), ``table.csv`` and ``table.md`` (EER per mesh × setting × attack × level),
-``figures/`` (ROC curves and histograms, PNG and PDF) and ``run.json`` (config,
+trial), ``table.csv``, ``table.md`` and ``table.tex`` (EER and P_fr per mesh × setting × attack ×
+level), ``figures/`` (ROC curves and histograms, PDF and PNG) and ``run.json`` (config,
 versions, seeds, timings, machine).
 
 Example
@@ -61,7 +61,7 @@ from .executors import EXECUTOR_KINDS, run_tasks
 from .trials import KINDS, TIME_COLUMNS, run_task
 
 #: bump when a change in this harness changes the rows of a task (invalidates old shards)
-HARNESS_VERSION = 2  # 2: rows carry ``bit_error_rate``
+HARNESS_VERSION = 3  # 2: rows carry ``bit_error_rate``; 3: ``detected`` and ``p_fa``
 #: correct-key tasks per worker when ``keys.per_task`` is not given: a SIGKILL loses the tasks in
 #: flight, about one per worker, so the loss stays near 1/TASKS_PER_WORKER of the run, and the
 #: first shard lands about as early
@@ -216,6 +216,7 @@ def plan_tasks(resolved: ResolvedConfig, sizes: dict[str, int] | None = None) ->
         "n_correct": keys.correct,
         "n_wrong": keys.wrong,
         "n_reference": config.detector.n_reference,
+        "p_fa": config.detector.p_fa,
         "plugins": list(config.plugins),
     }
     correct_block, stochastic_block = sizes["correct"], sizes["stochastic"]
@@ -343,7 +344,7 @@ def _now() -> str:
 def _versions() -> dict[str, str]:
     out = {"python": sys.version.split()[0]}
     for package in ("meshmark", "numpy", "scipy", "pandas", "pyarrow", "fast-simplification",
-                    "pymeshlab", "trimesh", "matplotlib", "pydantic", "dask", "distributed"):
+                    "pymeshlab", "trimesh", "pygltflib", "matplotlib", "pydantic", "dask", "distributed"):
         try:
             out[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
@@ -452,7 +453,12 @@ def run(
             bar = tqdm(total=len(tasks), initial=len(tasks) - len(pending), desc=config.name,
                        unit="task", dynamic_ncols=True)
         try:
-            results = run_tasks(run_task, pending, kind=kind, workers=n_workers, address=address)
+            files = None
+            if kind == "dask":  # file meshes go by content: workers need not share the disk
+                files = {path: Path(path).read_bytes() for path in
+                         dict.fromkeys(t["mesh_path"] for t in pending if not t["mesh_shipped"])}
+            results = run_tasks(run_task, pending, kind=kind, workers=n_workers, address=address,
+                                files=files, log=print if verbose else None)
             for task, result in results:
                 frame = pd.DataFrame(result["columns"])
                 write_atomic(frame, shard_path(shards_dir, task["id"]))
@@ -478,6 +484,8 @@ def run(
         markdown = tables.to_markdown(table, title=f"{config.name}: EER per attack level",
                                       paper=config.paper)
         _write_text_atomic(markdown, out / "table.md")
+        _write_text_atomic(tables.to_latex(table, title=f"{config.name}: EER per attack level"),
+                           out / "table.tex")
         if table["setting"].nunique() > 1:
             _write_text_atomic(tables.compare_markdown(table, title=f"{config.name}: schemes compared"),
                                out / "compare.md")
@@ -505,6 +513,7 @@ def run(
                 "trials_csv": str(out / "trials.csv"),
                 "table": str(out / "table.csv"),
                 "table_md": str(out / "table.md"),
+                "table_tex": str(out / "table.tex"),
                 "figures": drawn,
                 "run": str(out / "run.json"),
             },

@@ -7,10 +7,14 @@ just float64 vertex positions ``V`` (n×3) and int64 triangle indices ``F`` (m×
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import InvalidMeshError
+
+if TYPE_CHECKING:
+    from .io.source import SourceFile
 
 
 @dataclass(frozen=True, eq=False)
@@ -25,6 +29,11 @@ class Mesh:
         Where the mesh came from (a path or a shipped name); used in messages.
     notes : tuple of str
         What the loader did (dropped unreferenced vertices, decoded strips, ...).
+    source : meshmark.io.source.SourceFile, optional
+        What the file held besides positions and triangles (texture coordinates, normals,
+        materials, colours, custom properties, polygons as given), set by
+        :func:`meshmark.io.load` and kept by :meth:`with_vertices`, so that saving in the same
+        format writes the same file with only the positions changed.  The schemes never read it.
 
     Examples
     --------
@@ -38,11 +47,17 @@ class Mesh:
     faces: np.ndarray
     name: str = "<array>"
     notes: tuple[str, ...] = field(default_factory=tuple)
+    source: SourceFile | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         vertices, faces = validate_arrays(self.vertices, self.faces, self.name)
         object.__setattr__(self, "vertices", vertices)
         object.__setattr__(self, "faces", faces)
+        if self.source is not None and self.source.rows.shape[0] != vertices.shape[0]:
+            raise InvalidMeshError(
+                f"{self.name}: the source file maps {self.source.rows.shape[0]} vertices, the mesh has "
+                f"{vertices.shape[0]}"
+            )
 
     @property
     def n_vertices(self) -> int:
@@ -53,7 +68,7 @@ class Mesh:
         return int(self.faces.shape[0])
 
     def with_vertices(self, vertices: np.ndarray, note: str | None = None) -> Mesh:
-        """Same faces and name, new vertex positions (same count and order)."""
+        """Same faces, name and source file, new vertex positions (same count and order)."""
         vertices = np.asarray(vertices, dtype=np.float64)
         if vertices.shape != self.vertices.shape:
             raise InvalidMeshError(
@@ -61,7 +76,71 @@ class Mesh:
                 f"expected {self.vertices.shape}"
             )
         notes = self.notes + ((note,) if note else ())
-        return Mesh(vertices, self.faces, self.name, notes)
+        return Mesh(vertices, self.faces, self.name, notes, self.source)
+
+    @classmethod
+    def from_trimesh(cls, mesh: Any, name: str | None = None) -> Mesh:
+        """A mesh of a ``trimesh.Trimesh`` (float64, vertex order kept; needs trimesh).
+
+        Examples
+        --------
+        >>> import trimesh
+        >>> box = trimesh.creation.box()
+        >>> mesh = Mesh.from_trimesh(box)
+        >>> mesh.n_vertices, mesh.n_faces
+        (8, 12)
+        >>> bool(np.array_equal(mesh.to_trimesh().vertices, mesh.vertices))
+        True
+        """
+        from .convert import from_trimesh
+
+        return from_trimesh(mesh, name)
+
+    def to_trimesh(self) -> Any:
+        """A ``trimesh.Trimesh`` of this mesh, no vertex merged or reordered (needs trimesh).
+
+        Examples
+        --------
+        >>> Mesh(np.eye(3), np.array([[0, 1, 2]])).to_trimesh().faces.tolist()
+        [[0, 1, 2]]
+        """
+        from .convert import to_trimesh
+
+        return to_trimesh(self)
+
+    @classmethod
+    def from_open3d(cls, mesh: Any, name: str | None = None) -> Mesh:
+        """A mesh of an ``open3d.geometry.TriangleMesh`` (needs open3d: ``pip install open3d``).
+
+        Examples
+        --------
+        >>> mesh = Mesh(np.eye(3), np.array([[0, 1, 2]]))
+        >>> try:
+        ...     same = bool(np.array_equal(Mesh.from_open3d(mesh.to_open3d()).vertices, mesh.vertices))
+        ... except ImportError:  # open3d is not installed: a one-line error names it
+        ...     same = True
+        >>> same
+        True
+        """
+        from .convert import from_open3d
+
+        return from_open3d(mesh, name)
+
+    def to_open3d(self) -> Any:
+        """An ``open3d.geometry.TriangleMesh`` of this mesh (needs open3d: ``pip install open3d``).
+
+        Examples
+        --------
+        >>> try:
+        ...     triangles = len(Mesh(np.eye(3), np.array([[0, 1, 2]])).to_open3d().triangles)
+        ... except ImportError:  # open3d is not installed
+        ...     triangles = 1
+        >>> triangles
+        1
+        """
+        from .convert import to_open3d
+
+        return to_open3d(self)
 
     def referenced(self) -> np.ndarray:
         """Boolean mask of vertices used by at least one face."""

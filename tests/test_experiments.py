@@ -249,8 +249,8 @@ def test_run_writes_every_output_with_the_protocol_row_counts(tmp_path):
     assert run_info["config"]["keys"]["seed"] == 3 and "numpy" in run_info["versions"]
     assert run_info["machine"]["cpu_count"] >= 1 and run_info["timing"]["wall"] > 0
     figures = summary["files"]["figures"]
-    assert any(f.endswith("wrong-marked.pdf") for f in figures)
-    assert any(f.endswith("wrong-original.png") for f in figures)
+    assert any(f.endswith("wrong-marked-ratio.pdf") for f in figures)
+    assert any(f.endswith("wrong-original-z.png") for f in figures)
     assert all(Path(f).is_file() for f in figures)
     redrawn = redraw(out)
     assert sorted(redrawn) == sorted(figures)
@@ -503,7 +503,9 @@ def test_same_rows_for_serial_local_processes_and_dask(tmp_path):
     )
     serial = quiet_run(path, tmp_path / "serial", executor="serial")
     local = quiet_run(path, tmp_path / "local", executor="local", workers=2)
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+    loopback = "127.0.0.1:0"  # a free local port: 8787 may be taken by another cluster
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                      dashboard_address=loopback) as cluster:
         dask = quiet_run(path, tmp_path / "dask", executor="dask", address=cluster.scheduler_address)
     assert serial["n_rows"] == local["n_rows"] == dask["n_rows"] == 2 * 12
     reference = read_trials(tmp_path / "serial")
