@@ -17,6 +17,7 @@ the same seed gives identical arrays and nothing depends on global state.
 
 from __future__ import annotations
 
+import difflib
 import functools
 import hashlib
 import inspect
@@ -24,7 +25,7 @@ import math
 import numbers
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,7 @@ from meshmark.frame import axis_angle_deg, canonical_frame
 from meshmark.keys import derive_seed
 from meshmark.mesh import Mesh
 from meshmark.metrics import centred_snr_db, snr_db
+from meshmark.params import Param, show, table, unknown_name
 
 Level = float | int | str | None
 Facts = dict[str, Any]
@@ -70,6 +72,9 @@ class AttackInfo:
         Whether output vertex ``i`` is input vertex ``i`` moved (then eq 30 is defined).
     params : dict
         Parameter name -> default value, read from the function signature.
+    specs : dict
+        Parameter name -> :class:`~meshmark.params.Param`: kind, valid values and meaning of each
+        (the default is the signature's); :meth:`check_params` checks values against it.
     """
 
     name: str
@@ -82,12 +87,34 @@ class AttackInfo:
     randomised: bool
     keeps_vertex_order: bool
     params: dict[str, Any]
+    specs: dict[str, Param] = field(default_factory=dict)
 
     @property
     def summary(self) -> str:
         """First line of the attack's docstring."""
         doc = inspect.getdoc(self.function) or ""
         return doc.splitlines()[0] if doc else ""
+
+    @property
+    def see(self) -> str:
+        """The command that explains this attack."""
+        return f"meshmark attacks {self.name}"
+
+    def describe(self) -> str:
+        """What ``meshmark attacks NAME`` prints: the attack, its level and its parameters."""
+        levels = ", ".join(show(level) if isinstance(level, str) else f"{level:g}" for level in self.levels)
+        lines = [
+            f"{self.name}: {self.summary}",
+            f"  level: {self.valid_levels_text()}; default levels {levels} (a config's, when it gives none)",
+            "  " + ("randomised: the seed draws it" if self.randomised
+                    else "deterministic: the seed is unused")
+            + ("; keeps the vertex order (the attack's own SNR, eq 30, is defined)" if self.keeps_vertex_order
+               else "; changes the vertex count or order"),
+            "",
+            "parameters (--param NAME=VALUE with one --attack; params: {NAME: VALUE} in a config):",
+            table(self.specs.values()),
+        ]
+        return "\n".join(lines)
 
     def valid_levels_text(self) -> str:
         """Human-readable description of the valid levels, for error messages."""
@@ -107,7 +134,7 @@ class AttackInfo:
                 return None  # the attack may take the choice from a parameter instead
             if not isinstance(level, str) or level.lower() not in self.level_choices:
                 raise ConfigError(
-                    f"{where}: level {level!r} is not valid; use {self.valid_levels_text()}"
+                    f"{where}: level {level!r} is not valid; use {self.valid_levels_text()}; see {self.see}"
                 )
             return level.lower()
         lo, hi = self.level_range  # type: ignore[misc]
@@ -116,35 +143,38 @@ class AttackInfo:
                 return lo
             raise ConfigError(
                 f"{where} needs a level, e.g. '{self.name}:{self.levels[0]}'; "
-                f"valid: {self.valid_levels_text()}"
+                f"valid: {self.valid_levels_text()}; see {self.see}"
             )
         if isinstance(level, bool) or not isinstance(level, numbers.Real):
             raise ConfigError(
-                f"{where}: level {level!r} is not a number; valid: {self.valid_levels_text()}"
+                f"{where}: level {level!r} is not a number; valid: {self.valid_levels_text()}; see {self.see}"
             )
         value = float(level)
         if not math.isfinite(value) or value < lo or value > hi:
             raise ConfigError(
                 f"{where}: level {level!r} is outside the valid range; "
-                f"valid: {self.valid_levels_text()}"
+                f"valid: {self.valid_levels_text()}; see {self.see}"
             )
         if self.integer:
             if value != round(value):
                 raise ConfigError(
-                    f"{where}: level {level!r} is not an integer; valid: {self.valid_levels_text()}"
+                    f"{where}: level {level!r} is not an integer; valid: {self.valid_levels_text()}; "
+                    f"see {self.see}"
                 )
             return int(round(value))
         return value
 
     def check_params(self, params: dict[str, Any]) -> dict[str, Any]:
-        """Reject unknown parameter names; return all parameters with defaults filled in."""
-        unknown = sorted(set(params) - set(self.params))
-        if unknown:
-            valid = ", ".join(sorted(self.params)) or "none"
-            raise ConfigError(
-                f"attack {self.name!r}: unknown parameter {unknown[0]!r}; valid parameters: {valid}"
-            )
-        return {**self.params, **params}
+        """Check names (the nearest valid one suggested) and values (:attr:`specs`); return every
+        parameter, the defaults filled in."""
+        owner = f"attack {self.name!r}"
+        checked = {}
+        for name in sorted(params):
+            if name not in self.params:
+                raise unknown_name(name, params[name], sorted(self.params), owner, self.see)
+            spec = self.specs.get(name)
+            checked[name] = params[name] if spec is None else spec.check(params[name], owner, self.see)
+        return {**self.params, **checked}
 
 
 _REGISTRY: dict[str, AttackInfo] = {}
@@ -160,12 +190,15 @@ def register_attack(
     level_unit: str = "",
     randomised: bool = True,
     keeps_vertex_order: bool = True,
+    params: Sequence[Param] = (),
 ) -> Callable[[Callable[..., RawResult]], Callable[..., tuple[Mesh, Facts]]]:
     """Decorator registering an attack implementation under ``name``.
 
     The implementation has the public signature ``(mesh, level, *, seed=0, **params)``
     but returns ``(vertices, faces, extra_facts)``; the decorator turns it into the
-    public attack returning ``(Mesh, facts)`` after validating level and parameter names.
+    public attack returning ``(Mesh, facts)`` after validating the level and the parameters.
+    ``params`` describes the keyword parameters (:func:`param`: kind, valid values, meaning; the
+    default is the signature's); a parameter it leaves out takes any value.
     ``extra_facts`` must contain ``reached`` and ``reached_unit``; it may contain
     ``vertex_order_kept`` (bool) to override ``keeps_vertex_order`` for one call.
 
@@ -188,10 +221,19 @@ def register_attack(
         if name in _REGISTRY:
             raise ValueError(f"attack {name!r} is registered twice")
         signature = inspect.signature(implementation)
-        params = {
+        defaults = {
             p.name: p.default
             for p in signature.parameters.values()
             if p.kind is inspect.Parameter.KEYWORD_ONLY and p.name != "seed"
+        }
+        described = {spec.name: spec for spec in params}
+        if set(described) - set(defaults):
+            extra = sorted(set(described) - set(defaults))
+            raise ValueError(f"attack {name!r}: no keyword parameter {extra}")
+        specs = {
+            key: replace(described.get(key) or Param(key, "any", None, "(see the attack's documentation)"),
+                         default=default)
+            for key, default in defaults.items()
         }
 
         @functools.wraps(implementation)
@@ -226,7 +268,8 @@ def register_attack(
             level_unit=level_unit,
             randomised=randomised,
             keeps_vertex_order=keeps_vertex_order,
-            params=params,
+            params=defaults,
+            specs=specs,
         )
         attack.info = info  # type: ignore[attr-defined]
         _REGISTRY[name] = info
@@ -300,10 +343,25 @@ def get_attack(name: str) -> Callable[..., tuple[Mesh, Facts]]:
 
 
 def attack_info(name: str) -> AttackInfo:
-    """Registry entry of ``name``; unknown names raise :class:`ConfigError`."""
+    """Registry entry of ``name``; an unknown name raises :class:`ConfigError` suggesting the
+    nearest one."""
     if not isinstance(name, str) or name not in _REGISTRY:
-        raise ConfigError(f"unknown attack {name!r}; choose one of {', '.join(attack_names())}")
+        close = difflib.get_close_matches(str(name), attack_names(), n=1, cutoff=0.5)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        raise ConfigError(f"unknown attack {name!r}{hint}; choose one of {', '.join(attack_names())}; "
+                          "see meshmark attacks")
     return _REGISTRY[name]
+
+
+def param(name: str, kind: str, meaning: str, **valid: Any) -> Param:
+    """An attack parameter for :func:`register_attack` (its default is read from the signature).
+
+    Examples
+    --------
+    >>> param("lam", "float", "step λ", low=0, high=1, open_low=True).valid_text()
+    'a number in (0, 1]'
+    """
+    return Param(name, kind, None, meaning, **valid)
 
 
 def attack_names() -> list[str]:
@@ -431,49 +489,6 @@ def apply_chain(
 # ---------------------------------------------------------------- helpers for attacks
 
 
-def choice(attack: str, param: str, value: Any, options: Sequence[str]) -> str:
-    """Validate a string parameter against its options (case-insensitive)."""
-    if not isinstance(value, str) or value.lower() not in options:
-        raise ConfigError(
-            f"attack {attack!r}: {param}={value!r} is not valid; use one of "
-            + ", ".join(repr(o) for o in options)
-        )
-    return value.lower()
-
-
-def flag(attack: str, param: str, value: Any) -> bool:
-    """Validate a boolean parameter (only ``True`` / ``False``, not 0/1 or strings)."""
-    if not isinstance(value, bool | np.bool_):
-        raise ConfigError(f"attack {attack!r}: {param}={value!r} is not valid; need True or False")
-    return bool(value)
-
-
-def number(
-    attack: str,
-    param: str,
-    value: Any,
-    lo: float = -math.inf,
-    hi: float = math.inf,
-    *,
-    integer: bool = False,
-    open_lo: bool = False,
-) -> float:
-    """Validate a numeric parameter within ``[lo, hi]`` (``(lo, hi]`` when ``open_lo``)."""
-    kind = "an integer" if integer else "a number"
-    ok = not isinstance(value, bool) and isinstance(value, numbers.Real)
-    if ok:
-        v = float(value)
-        ok = math.isfinite(v) and (v > lo if open_lo else v >= lo) and v <= hi
-        ok = ok and (not integer or v == round(v))
-    if not ok:
-        bracket = "(" if open_lo else "["
-        raise ConfigError(
-            f"attack {attack!r}: {param}={value!r} is not valid; need {kind} in "
-            f"{bracket}{lo:g}, {hi:g}]"
-        )
-    return int(round(float(value))) if integer else float(value)
-
-
 def vector3(attack: str, param: str, value: Any, *, unit: bool = False) -> np.ndarray:
     """Validate a 3-vector parameter (``unit=True``: nonzero, returned normalised)."""
     try:
@@ -482,7 +497,8 @@ def vector3(attack: str, param: str, value: Any, *, unit: bool = False) -> np.nd
         v = np.zeros(0)
     if v.shape != (3,) or not np.all(np.isfinite(v)) or (unit and not np.linalg.norm(v) > 0):
         need = "a nonzero 3-vector" if unit else "a 3-vector of finite numbers"
-        raise ConfigError(f"attack {attack!r}: {param}={value!r} is not valid; need {need}")
+        raise ConfigError(f"attack {attack!r}: {param} = {show(value)} is not valid; need {need}; "
+                          f"see meshmark attacks {attack}")
     return v / np.linalg.norm(v) if unit else v
 
 

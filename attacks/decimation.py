@@ -22,10 +22,8 @@ from ._pymeshlab import run_filter
 from .base import (
     AttackFailedError,
     RawResult,
-    choice,
     drop_unreferenced,
-    flag,
-    number,
+    param,
     register_attack,
     require_faces,
 )
@@ -81,10 +79,6 @@ def _backend_options(
     optimal_placement: bool | None,
     aggressiveness: float | None,
 ) -> dict[str, Any]:
-    if preserve_topology is not None:
-        preserve_topology = flag("simplify", "preserve_topology", preserve_topology)
-    if optimal_placement is not None:
-        optimal_placement = flag("simplify", "optimal_placement", optimal_placement)
     if backend == "fast-simplification":
         for name, value in (
             ("preserve_topology", preserve_topology),
@@ -97,7 +91,7 @@ def _backend_options(
         agg = 7.0 if aggressiveness is None else aggressiveness
         return {
             "preserve_boundary": preserve_boundary,
-            "aggressiveness": number("simplify", "aggressiveness", agg, 0.0, 10.0),
+            "aggressiveness": float(agg),
         }
     if aggressiveness is not None:
         raise ConfigError(
@@ -117,6 +111,19 @@ def _backend_options(
     level_unit="share of vertices removed",
     randomised=False,
     keeps_vertex_order=False,
+    params=[
+        param("backend", "str", "the decimator: fast-simplification (Fast Quadric Mesh Simplification) or "
+              "pymeshlab (MeshLab's quadric edge collapse)", choices=BACKENDS),
+        param("tolerance", "float", "largest accepted |reached - level|, as a share of the vertices",
+              low=0, high=0.5, open_low=True),
+        param("preserve_boundary", "bool", "keep open boundaries"),
+        param("preserve_topology", "bool", "pymeshlab only: refuse collapses that change the topology "
+              "(default false)", also=(None,)),
+        param("optimal_placement", "bool", "pymeshlab only: put a merged vertex at the quadric's optimum "
+              "(default true)", also=(None,)),
+        param("aggressiveness", "float", "fast-simplification only: its agg (default 7)", low=0, high=10,
+              also=(None,)),
+    ],
 )
 def simplify(
     mesh: Mesh,
@@ -185,9 +192,6 @@ def simplify(
     True
     """
     require_faces("simplify", mesh)
-    backend = choice("simplify", "backend", backend, BACKENDS)
-    tolerance = number("simplify", "tolerance", tolerance, 0.0, 0.5, open_lo=True)
-    preserve_boundary = flag("simplify", "preserve_boundary", preserve_boundary)
     options = _backend_options(
         backend, preserve_boundary, preserve_topology, optimal_placement, aggressiveness
     )

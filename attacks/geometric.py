@@ -12,7 +12,7 @@ from .base import (
     RawResult,
     checksum,
     mean_centroid_distance,
-    number,
+    param,
     register_attack,
     vector3,
 )
@@ -45,7 +45,14 @@ def _random_unit_vector(rng: np.random.Generator) -> np.ndarray:
 
 
 @register_attack(
-    "similarity", levels=[0.5, 2.0], level_range=(0.1, 10.0), level_unit="uniform scale factor"
+    "similarity", levels=[0.5, 2.0], level_range=(0.1, 10.0), level_unit="uniform scale factor",
+    params=[
+        param("axis", "vector", "rotation axis (normalised here); random if omitted", also=(None,)),
+        param("angle_deg", "float", "rotation angle about the axis; random if omitted (0: no rotation)",
+              unit="degrees", also=(None,)),
+        param("translation", "vector", "translation in mesh units; random if omitted (0,0,0: none)",
+              also=(None,)),
+    ],
 )
 def similarity(
     mesh: Mesh,
@@ -106,10 +113,7 @@ def similarity(
     drawn_translation = rng.uniform(-spread, spread, size=3)
 
     rot_axis = drawn_axis if axis is None else vector3("similarity", "axis", axis, unit=True)
-    if angle_deg is None:
-        angle = drawn_angle
-    else:
-        angle = number("similarity", "angle_deg", angle_deg)
+    angle = drawn_angle if angle_deg is None else float(angle_deg)
     shift = (
         drawn_translation
         if translation is None
@@ -186,6 +190,8 @@ def reorder(mesh: Mesh, level: float = 0, *, seed: int = 0) -> RawResult:
     level_range=(0.0, 0.9),
     level_unit="share of vertices removed",
     keeps_vertex_order=False,
+    params=[param("axis", "vector", "the plane's normal, pointing into the removed part; random if omitted",
+                  choices=tuple(f"{sign}{axis}" for sign in ("", "-", "+") for axis in _AXES), also=(None,))],
 )
 def crop(mesh: Mesh, level: float, *, seed: int = 0, axis: Any = None) -> RawResult:
     """Cut away the part of the mesh beyond a plane.

@@ -15,9 +15,8 @@ from meshmark.metrics import bbox_diagonal, snr_db
 
 from .base import (
     RawResult,
-    choice,
     mean_centroid_distance,
-    number,
+    param,
     register_attack,
     require_faces,
 )
@@ -30,6 +29,12 @@ from .base import (
     levels=[40.0, 50.0, 60.0],
     level_range=(0.0, 200.0),
     level_unit="target SNR in dB (mode='snr') or amplitude in % (mode='amplitude')",
+    params=[
+        param("distribution", "str", "the noise's shape before scaling (uniform: on [-1, 1] per coordinate)",
+              choices=("gaussian", "uniform")),
+        param("mode", "str", "how the level is read: snr (the target SNR of eq 30, dB) or amplitude (% of "
+              "the mean vertex distance to the vertex mean)", choices=("snr", "amplitude")),
+    ],
 )
 def noise(
     mesh: Mesh,
@@ -75,8 +80,6 @@ def noise(
     >>> abs(facts["snr_db"] - 45.0) < 1e-9
     True
     """
-    distribution = choice("noise", "distribution", distribution, ("gaussian", "uniform"))
-    mode = choice("noise", "mode", mode, ("snr", "amplitude"))
     rng = np.random.default_rng(seed)
     V = mesh.vertices
     if distribution == "gaussian":
@@ -158,6 +161,12 @@ def laplacian_roughness(vertices: np.ndarray, laplacian: sp.csr_matrix) -> float
     integer=True,
     level_unit="iterations",
     randomised=False,
+    params=[
+        param("method", "str", "laplacian (one λ step per iteration) or taubin (a λ step then a μ step)",
+              choices=("laplacian", "taubin")),
+        param("lam", "float", "the step λ", low=0, high=1, open_low=True),
+        param("mu", "float", "taubin only: the negative step μ that inflates back", low=-1, high=0),
+    ],
 )
 def smooth(
     mesh: Mesh,
@@ -205,9 +214,6 @@ def smooth(
     (True, True)
     """
     require_faces("smooth", mesh)
-    method = choice("smooth", "method", method, ("laplacian", "taubin"))
-    lam = number("smooth", "lam", lam, 0.0, 1.0, open_lo=True)
-    mu = number("smooth", "mu", mu, -1.0, 0.0)
     if method == "taubin" and mu == 0.0:
         raise ConfigError("attack 'smooth': mu=0 is not valid for method='taubin'; need mu < 0")
     L = uniform_laplacian(mesh.n_vertices, mesh.faces)
@@ -312,6 +318,8 @@ def round_trip_coordinates(vertices: np.ndarray, file_format: str) -> np.ndarray
     level_choices=FILE_FORMATS,
     level_unit="file format",
     randomised=False,
+    params=[param("format", "str", "the format, as the level gives it (for configs that give it as a "
+                  "parameter)", choices=FILE_FORMATS, also=(None,))],
 )
 def file(mesh: Mesh, level: str | None, *, seed: int = 0, format: str | None = None) -> RawResult:
     """Round trip through a lossy file format, simulated in memory (no disk I/O).
@@ -348,7 +356,7 @@ def file(mesh: Mesh, level: str | None, *, seed: int = 0, format: str | None = N
     >>> bool(np.all(out.vertices == mesh.vertices.astype(np.float32)))
     True
     """
-    given = None if format is None else choice("file", "format", format, FILE_FORMATS)
+    given = format
     if level is None and given is None:
         raise ConfigError(
             "attack 'file' needs a format, e.g. 'file:stl'; valid: one of "

@@ -10,10 +10,8 @@ from meshmark.metrics import bbox_diagonal
 from ._pymeshlab import run_filter
 from .base import (
     RawResult,
-    choice,
     drop_unreferenced,
-    flag,
-    number,
+    param,
     register_attack,
     require_faces,
 )
@@ -64,6 +62,8 @@ def _midpoint_split(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
     level_unit="iterations",
     randomised=False,
     keeps_vertex_order=False,
+    params=[param("method", "str", "midpoint (numpy, any triangle mesh), loop or butterfly (pymeshlab, "
+                  "two-manifold meshes)", choices=SUBDIVISION_METHODS)],
 )
 def subdivide(mesh: Mesh, level: int, *, seed: int = 0, method: str = "midpoint") -> RawResult:
     """Subdivision surface: midpoint (numpy), Loop or butterfly (pymeshlab).
@@ -104,7 +104,6 @@ def subdivide(mesh: Mesh, level: int, *, seed: int = 0, method: str = "midpoint"
     4.0
     """
     require_faces("subdivide", mesh)
-    method = choice("subdivide", "method", method, SUBDIVISION_METHODS)
     if method == "midpoint":  # numpy: the same surface, and any triangle mesh (non-manifold too)
         out_v, out_f = mesh.vertices, mesh.faces
         for _ in range(int(level)):
@@ -136,6 +135,12 @@ def subdivide(mesh: Mesh, level: int, *, seed: int = 0, method: str = "midpoint"
     level_unit="target edge length in % of the bbox diagonal",
     randomised=False,
     keeps_vertex_order=False,
+    params=[
+        param("iterations", "int", "remeshing passes", low=1, high=100),
+        param("feature_deg", "float", "crease angle above which edges are kept as features", unit="degrees",
+              low=0, high=180),
+        param("adaptive", "bool", "let the edge length adapt to curvature"),
+    ],
 )
 def remesh(
     mesh: Mesh,
@@ -187,9 +192,6 @@ def remesh(
     True
     """
     require_faces("remesh", mesh)
-    iterations = number("remesh", "iterations", iterations, 1, 100, integer=True)
-    feature_deg = number("remesh", "feature_deg", feature_deg, 0.0, 180.0)
-    adaptive = flag("remesh", "adaptive", adaptive)
     out_v, out_f = run_filter(
         "remesh",
         mesh.vertices,

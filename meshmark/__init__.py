@@ -5,8 +5,9 @@ Schemes for Copyright Protection of 3D Mesh Objects", IEEE TVCG 11(5), 2005.
 
 >>> import meshmark
 >>> mesh = meshmark.data.load("bunny-small")
->>> marked, report = meshmark.embed(mesh, key="alice-2026-Qx7-demo", scheme="spoa")
->>> result = meshmark.detect(marked, key="alice-2026-Qx7-demo", scheme="spoa")
+>>> key = meshmark.Key.generate(scheme="spoa")       # a random secret and the scheme's settings
+>>> marked, report = meshmark.embed(mesh, key)       # checks that the mark is then found
+>>> result = meshmark.detect(marked, key)
 >>> result.detected, result.score > result.threshold
 (True, True)
 """
@@ -20,49 +21,76 @@ from . import data
 from .errors import (
     ConfigError,
     DegenerateFrameError,
+    EmbedVerificationError,
     InsufficientVerticesError,
     InvalidMeshError,
+    KeyFileError,
     MeshFormatError,
     MeshmarkError,
 )
 from .frame import Frame, canonical_frame
-from .keys import Key, weak_key_warning
+from .keys import Key, KeyLike, canonical_key, resolve_scheme, weak_key_warning
 from .limits import LimitExceededError, Limits, time_limit
 from .mesh import Mesh
-from .schemes import DetectionResult, EmbedReport, Scheme, get_scheme, scheme_names
+from .schemes import DetectionResult, EmbedReport, Scheme, describe_scheme, get_scheme, scheme_names
 
 __version__ = "0.1.0"
 
 
-def embed(mesh: Mesh, key: Key, scheme: str | Scheme = "spoa", **params: Any) -> tuple[Mesh, EmbedReport]:
-    """Watermark ``mesh`` with ``key``.
+def embed(
+    mesh: Mesh,
+    key: KeyLike,
+    scheme: str | Scheme | None = None,
+    *,
+    verify: bool = True,
+    **params: Any,
+) -> tuple[Mesh, EmbedReport]:
+    """Watermark ``mesh`` with ``key``, and check that the mark is then found.
 
     Parameters
     ----------
     mesh : Mesh
-    key : int or str
-    scheme : str or Scheme
-        A registered name (``"spoa"``, ``"poa"``) or a scheme instance.
-    **params : scheme parameters (e.g. ``t_deg=1.4, b=0.6`` for SPOA).
+    key : int, str or Key
+        A :class:`Key` from :meth:`Key.generate` or :meth:`Key.load` gives the scheme and every
+        parameter; a scheme or parameter given here that disagrees with it is an error.
+    scheme : str or Scheme, optional
+        A registered name (``"spoa"``, ``"spoa-robust"``, ...) or a scheme instance; by default the
+        key's scheme, else ``"spoa"``.
+    verify : bool
+        Detect the mark in the marked mesh with the same key and settings at the default p_fa
+        (1e-6) and raise :class:`~meshmark.errors.EmbedVerificationError` if it is not found
+        (``report.score`` is the z-score reached).  False skips the check.
+    **params : scheme parameters (e.g. ``t_deg=1.4, b=0.6`` for SPOA; ``meshmark schemes NAME``).
 
     Returns
     -------
     marked : Mesh
         Same faces, vertex count and order; float64 positions.
     report : EmbedReport
-    """
-    from .keys import weak_key_warning
 
+    Examples
+    --------
+    >>> import meshmark
+    >>> key = meshmark.Key.generate(scheme="spoa")
+    >>> marked, report = meshmark.embed(meshmark.data.load("bunny-small"), key)
+    >>> report.verified, report.score > report.threshold
+    (True, True)
+    """
     weak = weak_key_warning(key)
     if weak:
         warnings.warn(weak, UserWarning, stacklevel=2)
-    return _scheme(scheme, params).embed(mesh, key)
+    chosen = resolve_scheme(key, scheme, params)
+    secret = canonical_key(key)
+    marked, report = chosen.embed(mesh, secret)
+    if verify:
+        chosen.verify(marked, secret, report)
+    return marked, report
 
 
 def detect(
     mesh: Mesh,
-    key: Key,
-    scheme: str | Scheme = "spoa",
+    key: KeyLike,
+    scheme: str | Scheme | None = None,
     *,
     n_reference: int | None = None,
     p_fa: float | None = None,
@@ -72,13 +100,15 @@ def detect(
 
     ``result.score`` is the key's z-score against ``n_reference`` reference keys scored
     on the same mesh; ``result.detected`` is ``score > Φ⁻¹(1 − p_fa)``
-    (default ``p_fa = 1e-6``); ``result.ratio`` is the paper's ``D_w``.
+    (default ``p_fa = 1e-6``); ``result.ratio`` is the paper's ``D_w``.  A :class:`Key` that
+    records settings gives the scheme and parameters, as for :func:`embed` (parameters that only
+    detection reads may differ from the key's).
     """
     from .schemes.base import DEFAULT_N_REFERENCE, DEFAULT_P_FA
 
-    return _scheme(scheme, params).detect(
+    return resolve_scheme(key, scheme, params, detecting=True).detect(
         mesh,
-        key,
+        canonical_key(key),
         n_reference=DEFAULT_N_REFERENCE if n_reference is None else n_reference,
         p_fa=DEFAULT_P_FA if p_fa is None else p_fa,
     )
@@ -98,23 +128,18 @@ def save(mesh: Mesh, path, **kwargs: Any) -> list[str]:
     return _save(mesh, path, **kwargs)
 
 
-def _scheme(scheme: str | Scheme, params: dict) -> Scheme:
-    if isinstance(scheme, Scheme):
-        if params:
-            raise ConfigError("pass parameters either to the scheme instance or here, not both")
-        return scheme
-    return get_scheme(scheme, **params)
-
-
 __all__ = [
     "ConfigError",
     "DegenerateFrameError",
     "DetectionResult",
     "EmbedReport",
+    "EmbedVerificationError",
     "Frame",
     "InsufficientVerticesError",
     "InvalidMeshError",
     "Key",
+    "KeyFileError",
+    "KeyLike",
     "LimitExceededError",
     "Limits",
     "Mesh",
@@ -123,6 +148,7 @@ __all__ = [
     "Scheme",
     "canonical_frame",
     "data",
+    "describe_scheme",
     "detect",
     "embed",
     "get_scheme",

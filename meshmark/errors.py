@@ -32,6 +32,21 @@ class ConfigError(MeshmarkError):
     """A parameter, scheme, operator or attack name is unknown or out of range."""
 
 
+class EmbedVerificationError(MeshmarkError):
+    """An embedding whose own detection (same key, same settings, default p_fa) does not find the
+    mark; nothing is written.  ``report`` is the embedding's report, ``result`` the detection's
+    (None if the mark could not be read at all)."""
+
+    def __init__(self, message: str, report=None, result=None) -> None:
+        super().__init__(message)
+        self.report = report
+        self.result = result
+
+
+class KeyFileError(MeshmarkError):
+    """A key file cannot be read or written, or disagrees with the settings given beside it."""
+
+
 class MissingExtraError(MeshmarkError, ImportError):
     """A feature needs a package of an optional extra that is not installed."""
 

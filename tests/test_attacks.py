@@ -145,7 +145,8 @@ def test_level_outside_range_is_rejected_with_a_precise_message(name, ellipsoid)
 
 
 def test_unknown_or_invalid_params_are_config_errors(ellipsoid):
-    with pytest.raises(ConfigError, match="unknown parameter 'lamda'.*lam, method, mu"):
+    suggestion = r"unknown parameter lamda = 0.3 \(did you mean lam\?\).*lam, method, mu; see meshmark"
+    with pytest.raises(ConfigError, match=suggestion):
         attacks.apply_attack(ellipsoid, "smooth", 5, lamda=0.3)
     bad_values = [
         ("smooth", 5, {"method": "gaussian"}),

@@ -337,10 +337,10 @@ def test_spoa_robust_scale_embedding_shrinks_the_labelled_side(small_bunny):
 @pytest.mark.parametrize(
     ("params", "message"),
     [
-        ({"embedding": "smear"}, "embedding must be one of"),
+        ({"embedding": "smear"}, "embedding = 'smear' is not a valid choice; valid: one of scale, cut"),
         ({"embedding": "scale", "strength": 0}, "strength"),
         ({"embedding": "cut", "snr_db": 50.0}, "snr_db applies only"),
-        ({"statistic": "kurtosis"}, "statistic must be one of"),
+        ({"statistic": "kurtosis"}, "statistic = 'kurtosis' is not a valid choice; valid: one of tail, "),
     ],
 )
 def test_spoa_robust_embedding_options_are_checked(params, message):
@@ -461,13 +461,15 @@ def test_tail_contrast_equals_the_per_interval_reading_and_detects(small_bunny):
 
 
 @pytest.mark.parametrize(("params", "message"), [
-    ({"statistic": "tail-mean", "thresholds": []}, "non-empty list"),
-    ({"statistic": "tail-mean", "thresholds": "0.3"}, "non-empty list"),
-    ({"statistic": "tail-mean", "thresholds": [0.3, 0]}, r"number in \(0, 10\]"),
-    ({"statistic": "tail-mean", "thresholds": [0.3, float("nan")]}, r"number in \(0, 10\]"),
-    ({"statistic": "tail-contrast", "thresholds": [-0.3]}, r"number in \(0, 10\]"),
+    ({"statistic": "tail-mean", "thresholds": []}, r"thresholds = \[\] is empty; valid: a list of numbers"),
+    ({"statistic": "tail-mean", "thresholds": "0.3"}, "thresholds = '0.3' is text, not a list of numbers"),
+    ({"statistic": "tail-mean", "thresholds": [0.3, 0]},
+     r"thresholds = 0.3,0 is out of range; valid: a list of numbers, each in \(0, 10\]"),
+    ({"statistic": "tail-mean", "thresholds": [0.3, float("nan")]}, r"each in \(0, 10\]"),
+    ({"statistic": "tail-contrast", "thresholds": [-0.3]}, r"each in \(0, 10\]"),
     ({"thresholds": [0.3]}, "only to statistic='tail-mean' or 'tail-contrast'"),
-    ({"statistic": "spread", "thresholds": [0.3]}, "statistic must be one of tail, tail-mean, tail-contrast"),
+    ({"statistic": "spread", "thresholds": [0.3]},
+     "statistic = 'spread' is not a valid choice; valid: one of tail, tail-mean, tail-contrast"),
 ])
 def test_tail_mean_thresholds_are_validated(params, message):
     with pytest.raises(ConfigError, match=message):

@@ -9,7 +9,9 @@ from .base import (
     LinearisedOperator,
     NeighbourhoodOperator,
     build_operator,
+    operator_choices,
     operator_names,
+    operator_parameters,
     register_operator,
 )
 from .ring import KnnOperator, MeanOperator, MedianOperator
@@ -21,6 +23,8 @@ __all__ = [
     "MedianOperator",
     "NeighbourhoodOperator",
     "build_operator",
+    "operator_choices",
     "operator_names",
+    "operator_parameters",
     "register_operator",
 ]

@@ -26,6 +26,7 @@ True
 from __future__ import annotations
 
 import importlib
+import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 
@@ -63,6 +64,30 @@ def operator_names() -> list[str]:
     return sorted(_OPERATORS)
 
 
+def operator_choices() -> list[str]:
+    """The names :func:`build_operator` accepts, without importing the built-in operators' modules."""
+    return sorted(set(_OPERATORS) | set(_BUILTIN_MODULES))
+
+
+def operator_parameters(name: str) -> dict[str, object]:
+    """An operator's own parameters (what ``operator_params`` may give) and their defaults, read
+    from its constructor; ``{}`` for an unknown name.
+
+    Examples
+    --------
+    >>> operator_parameters("knn"), operator_parameters("mean")
+    ({'k': 8}, {})
+    """
+    if name not in _OPERATORS and name in _BUILTIN_MODULES:
+        _load_builtin(_BUILTIN_MODULES[name])
+    cls = _OPERATORS.get(name)
+    if cls is None:
+        return {}
+    skip = {"self", "vertices", "faces"}
+    return {p.name: p.default for p in inspect.signature(cls.__init__).parameters.values()
+            if p.name not in skip and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+
+
 def _load_builtin(module: str) -> None:
     """Import a module of :data:`_BUILTIN_MODULES`, which registers its operators."""
     importlib.import_module(f"{__package__}.{module}")
@@ -81,7 +106,7 @@ def build_operator(name: str, vertices: np.ndarray, faces: np.ndarray, **params)
     if name not in _OPERATORS and name in _BUILTIN_MODULES:
         _load_builtin(_BUILTIN_MODULES[name])
     if name not in _OPERATORS:
-        raise ConfigError(f"unknown operator {name!r}; choose one of {', '.join(operator_names())}")
+        raise ConfigError(f"unknown operator {name!r}; choose one of {', '.join(operator_choices())}")
     try:
         return _OPERATORS[name](np.asarray(vertices, np.float64), np.asarray(faces), **params)
     except TypeError as exc:

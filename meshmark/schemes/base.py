@@ -10,17 +10,20 @@ a z-score against that null.
 
 from __future__ import annotations
 
+import difflib
+import inspect
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..keys import Key, canonical_key, reference_keys
+from ..errors import ConfigError, EmbedVerificationError
+from ..keys import KeyLike, canonical_key, reference_keys
 from ..mesh import Mesh
+from ..params import Param, resolve, table
 from ..registry import class_registrar
 
 #: default false-alarm rate of :meth:`Scheme.detect` (one-sided Gaussian tail of the null)
@@ -37,26 +40,69 @@ def register_scheme(name: str) -> Callable[[type], type]:
 
 
 def scheme_names() -> list[str]:
+    """The registered schemes' names, sorted."""
     return sorted(_SCHEMES)
+
+
+def scheme_class(name: str) -> type[Scheme]:
+    """The class registered as ``name``; an unknown name suggests the nearest one."""
+    if not isinstance(name, str) or name not in _SCHEMES:
+        close = difflib.get_close_matches(str(name), scheme_names(), n=1, cutoff=0.5)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        raise ConfigError(f"unknown scheme {name!r}{hint}; choose one of {', '.join(scheme_names())}; "
+                          "see meshmark schemes")
+    return _SCHEMES[name]
 
 
 def get_scheme(name: str, **params: Any) -> Scheme:
     """Instantiate a registered scheme with its parameters.
+
+    Every parameter is checked against the scheme's table (:attr:`Scheme.PARAMETERS`): an error
+    names the parameter and the value, says what is valid and points to ``meshmark schemes
+    NAME``.
 
     Examples
     --------
     >>> scheme = get_scheme("spoa", t_deg=1.4, b=0.6)
     >>> scheme.params["t_deg"]
     1.4
+    >>> get_scheme("spoa", tdeg=1.4)
+    Traceback (most recent call last):
+    ...
+    meshmark.errors.ConfigError: spoa: unknown parameter tdeg = 1.4 (did you mean t_deg?); valid \
+parameters: t_deg, b, eps_deg, operator, operator_params, max_iterations, deposit, min_interval_vertices, \
+frame, min_eigengap; see meshmark schemes spoa
     """
     if isinstance(name, Scheme):
         return name
-    if name not in _SCHEMES:
-        raise ConfigError(f"unknown scheme {name!r}; choose one of {', '.join(scheme_names())}")
+    cls = scheme_class(name)
+    if not cls.PARAMETERS:  # a plugin without a table: its signature names the parameters
+        cls.check_params(params)
     try:
-        return _SCHEMES[name](**params)
-    except TypeError as exc:  # an unknown or misspelt parameter
-        raise ConfigError(f"scheme {name!r}: {exc}; see help(meshmark.get_scheme({name!r}))") from None
+        return cls(**params)
+    except TypeError as exc:  # a plugin's own constructor refused a parameter
+        raise ConfigError(f"{name}: {exc}; see meshmark schemes {name}") from None
+
+
+def describe_scheme(name: str) -> str:
+    """What ``meshmark schemes NAME`` prints: the scheme, what it survives and costs, and its
+    parameters (type, unit, valid values, default, meaning).
+
+    Examples
+    --------
+    >>> print(describe_scheme("spoa").splitlines()[0])
+    spoa: SPOA scheme of Zafeiriou et al. 2005, Sec. 3.
+    """
+    cls = scheme_class(name)
+    lines = [f"{name}: {cls.summary()}"]
+    if cls.SURVIVES:
+        lines.append(f"  survives: {cls.SURVIVES}")
+    if cls.COSTS:
+        lines.append(f"  costs: {cls.COSTS}")
+    lines += ["", "parameters (--param NAME=VALUE on the command line, NAME: VALUE in a config, "
+              "NAME=VALUE in Python):", table(cls.parameter_specs().values())]
+    lines += cls.parameter_notes()
+    return "\n".join(lines)
 
 
 @dataclass
@@ -75,6 +121,13 @@ class EmbedReport:
     converged: bool
     centre: list
     details: dict = field(default_factory=dict)
+    #: the z-score that detection with the same key and settings reached on the marked mesh
+    #: (:meth:`Scheme.verify`; NaN when the embedding was not verified)
+    score: float = math.nan
+    #: the threshold the verification compared ``score`` with (default p_fa)
+    threshold: float = math.nan
+    #: whether :meth:`Scheme.verify` found the mark
+    verified: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -118,8 +171,56 @@ class Scheme(ABC):
     name: str = "base"
     higher_is_marked: bool = True
 
+    #: the scheme's parameters: name, kind, default, unit, valid values and meaning of each.  The
+    #: constructor checks what it is given against it (:meth:`check_params`), ``meshmark schemes
+    #: NAME`` lists it.  A plugin may leave it empty: its constructor's signature is read instead.
+    PARAMETERS: ClassVar[tuple[Param, ...]] = ()
+    #: one line each for ``meshmark schemes``: the attacks the mark survives, what it costs
+    SURVIVES: ClassVar[str] = ""
+    COSTS: ClassVar[str] = ""
+    #: how to make the mark stronger, quoted when an embedding is not found by its own detection
+    STRONGER: ClassVar[str] = ""
+
     #: a scheme's parameters as given (validated) in its constructor
     _params: dict
+
+    @classmethod
+    def summary(cls) -> str:
+        """The first paragraph of the class docstring, on one line."""
+        doc = (inspect.getdoc(cls) or "").split("\n\n")[0]
+        return " ".join(doc.split()) or "(no description)"
+
+    @classmethod
+    def parameter_specs(cls) -> dict[str, Param]:
+        """Name -> :class:`~meshmark.params.Param` of every parameter (from :attr:`PARAMETERS`, or
+        for a plugin without one, from its constructor's signature)."""
+        if cls.PARAMETERS:
+            return {p.name: p for p in cls.PARAMETERS}
+        specs = {}
+        for p in inspect.signature(cls.__init__).parameters.values():
+            if p.name == "self" or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+                continue
+            default = None if p.default is p.empty else p.default
+            specs[p.name] = Param(p.name, "any", default, "(see the scheme's documentation)")
+        return specs
+
+    @classmethod
+    def check_params(cls, given: dict[str, Any]) -> dict[str, Any]:
+        """``given`` checked against :meth:`parameter_specs`, with the defaults filled in (a
+        parameter whose default depends on others is left out unless given)."""
+        signature = inspect.signature(cls.__init__).parameters.values()
+        if not cls.PARAMETERS and any(p.kind is p.VAR_KEYWORD for p in signature):
+            return dict(given)  # a plugin that takes any keyword: its constructor checks
+        return resolve(cls.parameter_specs(), given, cls.name, f"meshmark schemes {cls.name}")
+
+    @classmethod
+    def parameter_notes(cls) -> list[str]:
+        """Further lines for ``meshmark schemes NAME`` (e.g. the operators' own parameters)."""
+        return []
+
+    def param_error(self, message: str) -> ConfigError:
+        """A one-line error about this scheme's parameters, pointing to ``meshmark schemes NAME``."""
+        return ConfigError(f"{self.name}: {message}; see meshmark schemes {self.name}")
 
     @property
     def params(self) -> dict:
@@ -137,7 +238,7 @@ class Scheme(ABC):
         return frozenset()
 
     @abstractmethod
-    def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+    def embed(self, mesh: Mesh, key: KeyLike) -> tuple[Mesh, EmbedReport]:
         """Return the watermarked mesh (same faces, count and order) and a report."""
 
     @abstractmethod
@@ -145,7 +246,7 @@ class Scheme(ABC):
         """Per-mesh detection state, reusable for any number of keys."""
 
     @abstractmethod
-    def ratios_by_orientation(self, prepared: Any, keys: Sequence[Key]) -> np.ndarray:
+    def ratios_by_orientation(self, prepared: Any, keys: Sequence[KeyLike]) -> np.ndarray:
         """The paper's ratio ``D_w`` for each key and orientation, shape (len(keys), 2).
 
         Column 0 reads the principal axis as +z, column 1 as −z.  NaN where a key
@@ -156,7 +257,7 @@ class Scheme(ABC):
         """Scheme-specific facts about a prepared mesh (for reports)."""
         return {}
 
-    def bit_error_rates(self, prepared: Any, keys: Sequence[Key]) -> np.ndarray | None:
+    def bit_error_rates(self, prepared: Any, keys: Sequence[KeyLike]) -> np.ndarray | None:
         """Each key's bit error rate on a prepared mesh, for schemes whose watermark is a
         string of bits (``cho-1``, ``cho-2``); None (the default) for zero-bit schemes."""
         return None
@@ -165,25 +266,72 @@ class Scheme(ABC):
     def _orient(self, ratio: np.ndarray) -> np.ndarray:
         return ratio if self.higher_is_marked else -ratio
 
-    def best_orientation(self, prepared: Any, keys: Sequence[Key]) -> tuple[np.ndarray, np.ndarray]:
+    def best_orientation(self, prepared: Any, keys: Sequence[KeyLike]) -> tuple[np.ndarray, np.ndarray]:
         """(ratio, orientation index) per key: the more watermark-like of the two axis signs."""
         both = self.ratios_by_orientation(prepared, keys)
         oriented = np.where(np.isnan(both), -np.inf, self._orient(both))
         best = np.argmax(oriented, axis=1)
         return both[np.arange(both.shape[0]), best], best
 
-    def ratios(self, prepared: Any, keys: Sequence[Key]) -> np.ndarray:
+    def ratios(self, prepared: Any, keys: Sequence[KeyLike]) -> np.ndarray:
         """The paper's ``D_w`` per key, at the more watermark-like axis sign."""
         return self.best_orientation(prepared, keys)[0]
 
-    def scores(self, prepared: Any, keys: Sequence[Key]) -> np.ndarray:
+    def scores(self, prepared: Any, keys: Sequence[KeyLike]) -> np.ndarray:
         """Raw scores oriented so that larger = more watermark-like."""
         return self._orient(self.ratios(prepared, keys))
+
+    def verify(
+        self,
+        marked: Mesh,
+        key: KeyLike,
+        report: EmbedReport,
+        *,
+        n_reference: int = DEFAULT_N_REFERENCE,
+        p_fa: float = DEFAULT_P_FA,
+    ) -> DetectionResult:
+        """Detect ``key`` in ``marked`` (an embedding's result) with this scheme's settings.
+
+        Fills ``report.score``, ``report.threshold`` and ``report.verified``; raises
+        :class:`~meshmark.errors.EmbedVerificationError` (one line: why, and what to change) if
+        the mark is not found.
+
+        Examples
+        --------
+        >>> from meshmark import data
+        >>> spoa = get_scheme("spoa", b=100)
+        >>> marked, report = spoa.embed(data.load("bunny-small"), "alice-0123456789")
+        >>> spoa.verify(marked, "alice-0123456789", report)
+        Traceback (most recent call last):
+        ...
+        meshmark.errors.EmbedVerificationError: nothing was embedded: b = 100 leaves no vertex in the \
+tails (d_r beyond b·σ), so there is nothing to move; use a smaller b (default 0.6); see meshmark schemes spoa
+        """
+        try:
+            result = self.detect(marked, key, n_reference=n_reference, p_fa=p_fa)
+        except ConfigError as exc:
+            raise EmbedVerificationError(f"the mark cannot be read back: {exc}", report) from None
+        report.score, report.threshold, report.verified = result.score, result.threshold, result.detected
+        if result.detected:
+            return result
+        if report.moved_vertices == 0:
+            why = self.nothing_embedded_reason(report)
+            raise EmbedVerificationError(f"nothing was embedded: {why}; see meshmark schemes {self.name}",
+                                         report, result)
+        stronger = f"; {self.STRONGER}" if self.STRONGER else ""
+        raise EmbedVerificationError(
+            f"the mark is not found in the marked mesh with the same key and settings "
+            f"(z = {result.score:.2f} ≤ {result.threshold:.2f} at p_fa {p_fa:g}): it is too weak for this "
+            f"mesh{stronger}, or use a denser mesh; see meshmark schemes {self.name}", report, result)
+
+    def nothing_embedded_reason(self, report: EmbedReport) -> str:
+        """Why an embedding moved no vertex (for :meth:`verify`'s message)."""
+        return "no vertex moved"
 
     def detect(
         self,
         mesh: Mesh | Any,
-        key: Key,
+        key: KeyLike,
         *,
         n_reference: int = DEFAULT_N_REFERENCE,
         p_fa: float = DEFAULT_P_FA,
@@ -213,7 +361,7 @@ class Scheme(ABC):
     def detect_many(
         self,
         mesh: Mesh | Any,
-        keys: Sequence[Key],
+        keys: Sequence[KeyLike],
         *,
         n_reference: int = DEFAULT_N_REFERENCE,
         p_fa: float = DEFAULT_P_FA,

@@ -53,16 +53,18 @@ Readings of the paper (its text was not at hand; the method as the field summari
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, InsufficientVerticesError
-from ..frame import FRAME_KINDS, Frame, canonical_frame
-from ..keys import Key, key_streams
+from ..errors import InsufficientVerticesError
+from ..frame import Frame, canonical_frame
+from ..keys import KeyLike, key_streams
 from ..mesh import Mesh
+from ..params import Param
 from .base import EmbedReport, Scheme, register_scheme
-from .common import make_report, radial_move
+from .common import FRAME, make_report, radial_move
 
 #: bracket of the bisection on log2 k: k in [2^-LOG2_K_LIMIT, 2^LOG2_K_LIMIT]
 LOG2_K_LIMIT = 20.0
@@ -141,6 +143,21 @@ def bin_vertex_norms(vertices: np.ndarray, centre: np.ndarray, n_bins: int) -> _
     return _Bins(centre, rho, index, unit, counts, rho_min, span / n_bins)
 
 
+def cho_parameters(alpha_limit: float) -> tuple[Param, ...]:
+    """The parameters of Cho et al.'s methods (``alpha`` below ``alpha_limit``)."""
+    return (
+        Param("n_bins", "int", 64, "number N of norm bins = bits", unit="bins", low=2, high=65536),
+        Param("alpha", "float", 0.05, "strength: the margin of the bin statistic about its reference value",
+              low=0, high=alpha_limit, open_low=True, open_high=True),
+        Param("min_bin_vertices", "int", 3, "embedding refuses a mesh with a bin this sparse; at detection "
+              "such a bin abstains", unit="vertices", low=1),
+        Param("max_passes", "int", 5, "limit of mapping passes (later ones repair bins the centre's shift "
+              "undid)", low=1),
+        replace(FRAME, meaning="where the centre comes from: vertex (the vertex mean, the paper's), area or "
+                "volume"),
+    )
+
+
 class ChoScheme(Scheme):
     """Common part of Cho et al.'s methods I and II (see the module docstring).
 
@@ -151,37 +168,13 @@ class ChoScheme(Scheme):
     higher_is_marked = True
     #: value of the bin statistic for uniformly distributed norms
     reference: float = 0.5
-    #: exclusive upper bound of α
-    alpha_limit: float = 0.5
-    default_alpha: float = 0.05
 
-    def __init__(
-        self,
-        n_bins: int = 64,
-        alpha: float | None = None,
-        min_bin_vertices: int = 3,
-        max_passes: int = 5,
-        frame: str = "vertex",
-    ) -> None:
-        name = self.name
-        alpha = self.default_alpha if alpha is None else alpha
-        if isinstance(n_bins, bool) or int(n_bins) != n_bins or not 2 <= int(n_bins) <= 65536:
-            raise ConfigError(f"{name}: n_bins must be an integer in [2, 65536], got {n_bins!r}")
-        if not 0 < float(alpha) < self.alpha_limit:
-            raise ConfigError(f"{name}: alpha must be in (0, {self.alpha_limit:g}), got {alpha!r}")
-        if int(min_bin_vertices) != min_bin_vertices or int(min_bin_vertices) < 1:
-            raise ConfigError(f"{name}: min_bin_vertices must be an integer >= 1, got {min_bin_vertices!r}")
-        if int(max_passes) != max_passes or int(max_passes) < 1:
-            raise ConfigError(f"{name}: max_passes must be an integer >= 1, got {max_passes!r}")
-        if frame not in FRAME_KINDS:
-            raise ConfigError(f"{name}: frame must be one of {', '.join(FRAME_KINDS)}, got {frame!r}")
-        self._params = {
-            "n_bins": int(n_bins),
-            "alpha": float(alpha),
-            "min_bin_vertices": int(min_bin_vertices),
-            "max_passes": int(max_passes),
-            "frame": frame,
-        }
+    SURVIVES = ("heavier noise, coarser quantisation and light smoothing better than the SPOA family; "
+                "not decimation")
+    STRONGER = "a larger alpha or fewer n_bins make it stronger"
+
+    def __init__(self, **params: Any) -> None:
+        self._params = self.check_params(params)
 
     # ---- method-specific pieces ----------------------------------------------------------
     def _to_unit(self, unit: np.ndarray) -> np.ndarray:
@@ -202,7 +195,7 @@ class ChoScheme(Scheme):
         raise NotImplementedError
 
     # ---- key -> bits ---------------------------------------------------------------------
-    def key_bits(self, key: Key) -> np.ndarray:
+    def key_bits(self, key: KeyLike) -> np.ndarray:
         """The key's ``N`` watermark bits in {−1, +1} (int8), one per bin, from its label
         stream.  Cached per scheme instance (the reference keys recur on every mesh)."""
         cache = self.__dict__.setdefault("_bits_cache", {})
@@ -250,7 +243,7 @@ class ChoScheme(Scheme):
         return {"n_bins": self._params["n_bins"], "bins_usable": prepared.n_usable}
 
     # ---- detection ---------------------------------------------------------------------------
-    def ratios_by_orientation(self, prepared: ChoPrepared, keys: Sequence[Key]) -> np.ndarray:
+    def ratios_by_orientation(self, prepared: ChoPrepared, keys: Sequence[KeyLike]) -> np.ndarray:
         """Correlation of the extracted bits with each key's bits, in both columns (the
         norms do not depend on the sign of an axis); NaN if no bin can be read."""
         n_bins = self._params["n_bins"]
@@ -260,16 +253,16 @@ class ChoScheme(Scheme):
             score = self._key_bit_matrix(keys).astype(np.float64) @ prepared.bits.astype(np.float64) / n_bins
         return np.column_stack([score, score])
 
-    def _key_bit_matrix(self, keys: Sequence[Key]) -> np.ndarray:
+    def _key_bit_matrix(self, keys: Sequence[KeyLike]) -> np.ndarray:
         """The keys' bits as rows, shape (len(keys), n_bins), int8."""
         bits = np.array([self.key_bits(k) for k in keys], dtype=np.int8)
         return bits.reshape(len(keys), self._params["n_bins"])
 
-    def bit_error_rates(self, prepared: ChoPrepared, keys: Sequence[Key]) -> np.ndarray:
+    def bit_error_rates(self, prepared: ChoPrepared, keys: Sequence[KeyLike]) -> np.ndarray:
         """:meth:`bit_error_rate` of each key (one comparison of every key's bits at once)."""
         return np.mean(self._key_bit_matrix(keys) != prepared.bits, axis=1)
 
-    def bit_error_rate(self, prepared: ChoPrepared, key: Key) -> float:
+    def bit_error_rate(self, prepared: ChoPrepared, key: KeyLike) -> float:
         """Share of the key's bits not read back (an abstaining bin counts as an error).
 
         Examples
@@ -305,7 +298,7 @@ class ChoScheme(Scheme):
         k = np.exp2(np.where(plus, lo, hi))  # the bracket end that passes
         return np.where(need, k, 1.0)
 
-    def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+    def embed(self, mesh: Mesh, key: KeyLike) -> tuple[Mesh, EmbedReport]:
         p = self._params
         n_bins, min_count = p["n_bins"], p["min_bin_vertices"]
         bits = self.key_bits(key).astype(np.float64)
@@ -420,8 +413,8 @@ class ChoMean(ChoScheme):
     """
 
     reference = 0.5
-    alpha_limit = 0.5
-    default_alpha = 0.05
+    PARAMETERS = cho_parameters(0.5)
+    COSTS = "SNR about 63 dB on the Bunny (README, Which scheme)"
 
     def _map(self, x: np.ndarray, k: np.ndarray) -> np.ndarray:
         return np.power(x, k)  # ρ̃' = ρ̃^k
@@ -462,8 +455,8 @@ class ChoVariance(ChoScheme):
     """
 
     reference = 1.0 / 3.0
-    alpha_limit = 1.0
-    default_alpha = 0.05
+    PARAMETERS = cho_parameters(1.0)
+    COSTS = "SNR about 63 dB on the Bunny (README, Which scheme)"
 
     def _to_unit(self, unit: np.ndarray) -> np.ndarray:
         return 2.0 * unit - 1.0

@@ -1,17 +1,73 @@
-"""Pieces shared by the schemes: radial moves and the embedding report."""
+"""Pieces shared by the schemes: their common parameters, radial moves and the embedding report."""
 
 from __future__ import annotations
 
+import difflib
 import weakref
 
 import numpy as np
 
-from ..frame import Frame, canonical_frame
+from ..errors import ConfigError
+from ..frame import FRAME_KINDS, Frame, canonical_frame
 from ..mesh import Mesh
 from ..metrics import distortion
-from ..operators import build_operator
+from ..operators import build_operator, operator_choices, operator_parameters
+from ..params import Param, show
 from ..rows import norms
 from .base import EmbedReport
+
+# ---- parameters POA and the SPOA family share ------------------------------------------------
+OPERATOR = Param(
+    "operator", "str", "mean",
+    "the neighbourhood operator H that predicts r: mean (eq 11), bezier (eq 14), quadric (eq 15), "
+    "median, knn, heat", choices=operator_choices,
+)
+OPERATOR_PARAMS = Param(
+    "operator_params", "dict", {},
+    "the operator's own parameters, each as operator_params.NAME=VALUE (e.g. operator_params.k=8 "
+    "for knn; listed below)",
+)
+FRAME = Param(
+    "frame", "str", "vertex",
+    "the canonical frame: vertex (the paper's vertex mean and covariance), area (surface moments) "
+    "or volume (solid moments)", choices=FRAME_KINDS,
+)
+MIN_EIGENGAP = Param(
+    "min_eigengap", "float", 1e-3,
+    "smallest relative gap of the two largest eigenvalues: below it the principal axis is "
+    "ill-defined and the mesh is refused", low=0,
+)
+
+
+def checked_operator_params(owner: str, operator: str, given: dict) -> dict:
+    """``operator_params`` checked by name against the operator's constructor (values are
+    checked when the operator is built on a mesh); an unknown name suggests the nearest one, or
+    names the operators that have it."""
+    accepted = operator_parameters(operator)
+    for name, value in given.items():
+        if name in accepted:
+            continue
+        close = difflib.get_close_matches(name, list(accepted), n=1, cutoff=0.6)
+        if close:
+            hint = f" (did you mean operator_params.{close[0]}?)"
+        else:
+            others = [op for op in operator_choices() if name in operator_parameters(op)]
+            hint = f" ({name} is a parameter of operator {', '.join(others)})" if others else ""
+        listed = ", ".join(f"{k}={show(v)}" for k, v in accepted.items()) or "none"
+        raise ConfigError(
+            f"{owner}: operator {operator} has no parameter {name} (operator_params.{name} = {show(value)})"
+            f"{hint}; its parameters: {listed}; see meshmark schemes {owner}"
+        )
+    return dict(given)
+
+
+def operator_notes() -> list[str]:
+    """Lines for ``meshmark schemes NAME``: every operator and its own parameters with defaults."""
+    lines = ["", "operators (operator=NAME) and their own parameters (operator_params.NAME=VALUE):"]
+    for name in operator_choices():
+        own = operator_parameters(name)
+        lines.append(f"  {name:<10} " + (" ".join(f"{k}={show(v)}" for k, v in own.items()) or "(none)"))
+    return lines
 
 
 def radial_move(

@@ -26,17 +26,29 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ConfigError, InsufficientVerticesError
-from ..frame import FRAME_KINDS
-from ..keys import Key, key_streams
+from ..keys import KeyLike, key_streams
 from ..mesh import Mesh
 from ..metrics import snr_db
+from ..params import Param, show
 from .base import EmbedReport, Scheme, register_scheme
-from .common import cached_operator, make_report, radial_move, scheme_frame
+from .common import (
+    FRAME,
+    MIN_EIGENGAP,
+    OPERATOR,
+    OPERATOR_PARAMS,
+    cached_operator,
+    checked_operator_params,
+    make_report,
+    operator_notes,
+    radial_move,
+    scheme_frame,
+)
 
 
 @dataclass
@@ -145,45 +157,42 @@ class POA(Scheme):
 
     higher_is_marked = True
 
-    def __init__(
-        self,
-        n_marks: int = 300,
-        power: float | None = None,
-        snr_db: float | None = None,
-        operator: str = "mean",
-        operator_params: dict | None = None,
-        max_passes: int = 8,
-        draws_per_mark: int = 20,
-        frame: str = "vertex",
-        min_eigengap: float = 1e-3,
-    ) -> None:
-        if not isinstance(n_marks, (int, np.integer)) or n_marks < 1:
-            raise ConfigError(f"poa: n_marks must be a positive integer, got {n_marks!r}")
-        if power is not None and snr_db is not None:
-            raise ConfigError("poa: give either power or snr_db, not both")
-        if power is None and snr_db is None:
-            power = 0.001
-        if power is not None and not 0 < power < 1:
-            raise ConfigError(f"poa: power must be in (0, 1), got {power!r}")
-        if snr_db is not None and not 0 < snr_db < 400:
-            raise ConfigError(f"poa: snr_db must be in (0, 400) dB, got {snr_db!r}")
-        if frame not in FRAME_KINDS:
-            raise ConfigError(f"poa: frame must be one of {', '.join(FRAME_KINDS)}, got {frame!r}")
-        if int(max_passes) < 1 or int(draws_per_mark) < 1:
-            raise ConfigError("poa: max_passes and draws_per_mark must be >= 1")
-        self._params = {
-            "n_marks": int(n_marks),
-            "power": None if power is None else float(power),
-            "snr_db": None if snr_db is None else float(snr_db),
-            "operator": str(operator),
-            "operator_params": dict(operator_params or {}),
-            "max_passes": int(max_passes),
-            "draws_per_mark": int(draws_per_mark),
-            "frame": frame,
-            "min_eigengap": float(min_eigengap),
-        }
+    PARAMETERS = (
+        Param("n_marks", "int", 300, "number N_w of watermarked vertices (paper: 300-600)", unit="vertices",
+              low=1),
+        Param("power", "float", None, "embedding power a of f(a) = 1 + a·w (eq 3-5; paper's Table 1: 0.001); "
+              "exclusive with snr_db", low=0, high=1, open_low=True, open_high=True, also=(None,),
+              default_text="0.001 unless snr_db is given"),
+        Param("snr_db", "float", None, "target SNR (eq 30): the power a is found by bisection; exclusive "
+              "with power", unit="dB", low=0, high=400, open_low=True, open_high=True, also=(None,)),
+        OPERATOR,
+        OPERATOR_PARAMS,
+        Param("max_passes", "int", 8, "fixed-point passes of re-embedding in the marked mesh's own frame",
+              low=1),
+        Param("draws_per_mark", "int", 20, "angles the key may draw per requested mark before giving up",
+              low=1),
+        FRAME,
+        MIN_EIGENGAP,
+    )
+    SURVIVES = "similarity transforms, reordering, lossless files"
+    COSTS = "the least distortion of the schemes (SNR above 70 dB on the Dino, README)"
+    STRONGER = "more marks (n_marks) or a larger power make it stronger"
 
-    def sequence(self, key: Key) -> tuple[np.ndarray, np.ndarray]:
+    def __init__(self, **params: Any) -> None:
+        p = self.check_params(params)
+        if p["power"] is not None and p["snr_db"] is not None:
+            both = f"power = {show(p['power'])} and snr_db = {show(p['snr_db'])}"
+            raise self.param_error(f"{both} are both given: give either power or snr_db, not both")
+        if p["power"] is None and p["snr_db"] is None:
+            p["power"] = 0.001
+        p["operator_params"] = checked_operator_params(self.name, p["operator"], p["operator_params"])
+        self._params = p
+
+    @classmethod
+    def parameter_notes(cls) -> list[str]:
+        return operator_notes()
+
+    def sequence(self, key: KeyLike) -> tuple[np.ndarray, np.ndarray]:
         """The key's angles ``θ_i^w`` (radians, uniform in [0, π]) and bits ``w_i`` (Sec. 2.2)."""
         positions, labels = key_streams(self.name, key)
         count = self._params["n_marks"] * self._params["draws_per_mark"]
@@ -230,7 +239,7 @@ class POA(Scheme):
     def info(self, prepared: PoaPrepared) -> dict:
         return {"n_valid": prepared.n_valid, "n_unused": prepared.n_unused}
 
-    def labels(self, prepared: PoaPrepared, key: Key, orientation: int = 0):
+    def labels(self, prepared: PoaPrepared, key: KeyLike, orientation: int = 0):
         """Marked vertex ids and bits that the key selects on a prepared mesh."""
         if prepared.theta[orientation].size < 2:
             return np.zeros(0, np.int64), np.zeros(0, np.int8)
@@ -240,7 +249,7 @@ class POA(Scheme):
             angles, bits, self._params["n_marks"], prepared.with_self,
         )
 
-    def ratios_by_orientation(self, prepared: PoaPrepared, keys: Sequence[Key]) -> np.ndarray:
+    def ratios_by_orientation(self, prepared: PoaPrepared, keys: Sequence[KeyLike]) -> np.ndarray:
         out = np.full((len(keys), 2), np.nan)
         for i, key in enumerate(keys):
             for o in (0, 1):
@@ -250,7 +259,7 @@ class POA(Scheme):
         return out
 
     # ---- embedding (eq 3-5) ------------------------------------------------------------
-    def _embed_power(self, mesh: Mesh, key: Key, power: float, op):
+    def _embed_power(self, mesh: Mesh, key: KeyLike, power: float, op):
         """Fixed-point embedding at one power.
 
         Each pass re-embeds the marks into the original positions, labelled in the frame
@@ -285,7 +294,7 @@ class POA(Scheme):
             best = (current, used[0], used[1])
         return best[0], best[1], best[2], passes, fixed, anchor
 
-    def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+    def embed(self, mesh: Mesh, key: KeyLike) -> tuple[Mesh, EmbedReport]:
         p = self._params
         op = self._operator(mesh)
         if p["power"] is not None:
@@ -314,7 +323,7 @@ class POA(Scheme):
         )
         return marked_mesh, report
 
-    def _search_power(self, mesh: Mesh, key: Key, op, target_db: float):
+    def _search_power(self, mesh: Mesh, key: KeyLike, op, target_db: float):
         """Bisection on log(a) for the largest power whose SNR (eq 30) meets the target."""
         lo, hi = 1e-8, 0.5
         low = self._embed_power(mesh, key, lo, op)

@@ -30,16 +30,28 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from .. import compiled
-from ..errors import ConfigError, InsufficientVerticesError
-from ..frame import FRAME_KINDS
-from ..keys import Key, key_streams
+from ..errors import InsufficientVerticesError
+from ..keys import KeyLike, key_streams
 from ..mesh import Mesh
+from ..params import Param, show
 from .base import EmbedReport, Scheme, register_scheme
-from .common import cached_embedding_operator, cached_operator, make_report, scheme_frame
+from .common import (
+    FRAME,
+    MIN_EIGENGAP,
+    OPERATOR,
+    OPERATOR_PARAMS,
+    cached_embedding_operator,
+    cached_operator,
+    checked_operator_params,
+    make_report,
+    operator_notes,
+    scheme_frame,
+)
 from .spoa_cut import CutState, SideSums, compiled_cut_passes, cut_passes, tail_thresholds
 from .spoa_tails import (
     DIRECT_COUNT_FACTOR,
@@ -96,50 +108,51 @@ class SPOA(Scheme):
 
     higher_is_marked = False
 
-    def __init__(
-        self,
-        t_deg: float = 1.4,
-        b: float = 0.6,
-        eps_deg: float = 0.7,
-        operator: str = "mean",
-        operator_params: dict | None = None,
-        max_iterations: int = 60,
-        deposit: float = 0.5,
-        min_interval_vertices: int = 8,
-        frame: str = "vertex",
-        min_eigengap: float = 1e-3,
-    ) -> None:
-        if not 0 < t_deg < 90:
-            raise ConfigError(f"spoa: t_deg must be in (0, 90) degrees, got {t_deg!r}")
-        if not b > 0:
-            raise ConfigError(f"spoa: b must be positive, got {b!r}")
-        if not 0 < eps_deg <= 90:
-            raise ConfigError(f"spoa: eps_deg must be in (0, 90] degrees, got {eps_deg!r}")
-        if not 0 < deposit < 1:
-            raise ConfigError(f"spoa: deposit must be in (0, 1), got {deposit!r}")
-        if int(max_iterations) < 1:
-            raise ConfigError(f"spoa: max_iterations must be >= 1, got {max_iterations!r}")
-        if int(min_interval_vertices) < 3:
-            raise ConfigError(f"spoa: min_interval_vertices must be >= 3, got {min_interval_vertices!r}")
-        if frame not in FRAME_KINDS:
-            raise ConfigError(f"spoa: frame must be one of {', '.join(FRAME_KINDS)}, got {frame!r}")
-        self.t = math.radians(float(t_deg))
-        self.eps = math.radians(float(eps_deg))
-        self._params = {
-            "t_deg": float(t_deg),
-            "b": float(b),
-            "eps_deg": float(eps_deg),
-            "operator": str(operator),
-            "operator_params": dict(operator_params or {}),
-            "max_iterations": int(max_iterations),
-            "deposit": float(deposit),
-            "min_interval_vertices": int(min_interval_vertices),
-            "frame": frame,
-            "min_eigengap": float(min_eigengap),
-        }
+    PARAMETERS = (
+        Param("t_deg", "float", 1.4, "the length t of the key's intervals of θ (App. B; paper: 1.4)",
+              unit="degrees", low=0, high=90, open_low=True, open_high=True),
+        Param("b", "float", 0.6, "tail threshold: d_r beyond b·σ is moved into (0, b·σ) (eq 17-20; "
+              "paper: 0.6)", unit="σ", low=0, open_low=True),
+        Param("eps_deg", "float", 0.7, "upper bound ε of the random gaps between intervals (not given in "
+              "the paper)", unit="degrees", low=0, high=90, open_low=True),
+        OPERATOR,
+        OPERATOR_PARAMS,
+        Param("max_iterations", "int", 60, "limit of embedding passes", low=1),
+        Param("deposit", "float", 0.5, "where a moved vertex lands, as a share of b·σ", low=0, high=1,
+              open_low=True, open_high=True),
+        Param("min_interval_vertices", "int", 8, "intervals with fewer vertices (near the poles) are skipped",
+              unit="vertices", low=3),
+        FRAME,
+        MIN_EIGENGAP,
+    )
+    SURVIVES = ("similarity, reordering, lossless and float32 files, light noise and quantisation, "
+                "subdivision, light decimation (10 %)")
+    COSTS = "SNR about 60 dB on the Bunny (README, Which scheme)"
+    STRONGER = "a smaller b moves more vertices (a larger t_deg helps a sparse mesh)"
+
+    def __init__(self, **params: Any) -> None:
+        self._init_spoa(self.check_params(params))
+
+    def _init_spoa(self, p: dict[str, Any]) -> None:
+        """Keep SPOA's own parameters of the checked values ``p``."""
+        p["operator_params"] = checked_operator_params(self.name, p["operator"], p["operator_params"])
+        self.t = math.radians(p["t_deg"])
+        self.eps = math.radians(p["eps_deg"])
+        self._params = {spec.name: p[spec.name] for spec in SPOA.PARAMETERS}
+
+    @classmethod
+    def parameter_notes(cls) -> list[str]:
+        return operator_notes()
+
+    def nothing_embedded_reason(self, report: EmbedReport) -> str:
+        if report.details.get("moved_per_pass", [None])[0] == 0:  # the first pass found no tail
+            default = self.parameter_specs()["b"].shown_default()
+            return (f"b = {show(self._params['b'])} leaves no vertex in the tails (d_r beyond b·σ), so there "
+                    f"is nothing to move; use a smaller b (default {default})")
+        return super().nothing_embedded_reason(report)
 
     # ---- key -> intervals ------------------------------------------------------------
-    def intervals(self, key: Key) -> tuple[np.ndarray, np.ndarray]:
+    def intervals(self, key: KeyLike) -> tuple[np.ndarray, np.ndarray]:
         """Start angles (radians) and labels ``w_m`` of the key's labelled intervals (App. B).
 
         Cached per scheme instance (the reference keys recur on every suspect mesh).
@@ -152,7 +165,7 @@ class SPOA(Scheme):
             found = cache[key] = self._draw_intervals(key)
         return found
 
-    def _draw_intervals(self, key: Key) -> tuple[np.ndarray, np.ndarray]:
+    def _draw_intervals(self, key: KeyLike) -> tuple[np.ndarray, np.ndarray]:
         positions, labels = key_streams(self.name, key)
         count = int(math.ceil(math.pi / self.t)) + 2
         u = positions.uniform(count)
@@ -209,7 +222,7 @@ class SPOA(Scheme):
     def _usable(self, count, n_neg, n_pos, w):
         return usable(count, n_neg, n_pos, w, self._params["min_interval_vertices"])
 
-    def interval_ratios(self, prepared: SpoaPrepared, key: Key, orientation: int = 0):
+    def interval_ratios(self, prepared: SpoaPrepared, key: KeyLike, orientation: int = 0):
         """Per-interval ratios ``d(Θ_j)`` (eq 26) of one key; NaN for skipped intervals."""
         starts, w = self.intervals(key)
         theta, d, prefix = (
@@ -235,11 +248,12 @@ class SPOA(Scheme):
         w = np.concatenate([x for _, x in per_key])
         return starts, w, np.repeat(np.arange(len(keys)), [s.size for s, _ in per_key])
 
-    def ratios_by_orientation(self, prepared: SpoaPrepared, keys: Sequence[Key]) -> np.ndarray:
+    def ratios_by_orientation(self, prepared: SpoaPrepared, keys: Sequence[KeyLike]) -> np.ndarray:
         return self._tail_ratios(prepared, keys, (self._params["b"],))[0]
 
     def _tail_ratios(
-        self, prepared: SpoaPrepared, keys: Sequence[Key], thresholds: Sequence[float], contrast: bool = False
+        self, prepared: SpoaPrepared, keys: Sequence[KeyLike], thresholds: Sequence[float],
+        contrast: bool = False,
     ) -> np.ndarray:
         """``D_w`` (eq 26–27) of each key and orientation with each ``b`` of ``thresholds``,
         shape (len(thresholds), len(keys), 2); the intervals' statistics are read once.
@@ -283,7 +297,7 @@ class SPOA(Scheme):
         return out
 
     # ---- embedding (eq 20, G1/G2) -------------------------------------------------------
-    def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+    def embed(self, mesh: Mesh, key: KeyLike) -> tuple[Mesh, EmbedReport]:
         started = time.perf_counter()
         p = self._params
         b, deposit = p["b"], p["deposit"]

@@ -22,15 +22,18 @@ from __future__ import annotations
 
 import math
 import weakref
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError, InsufficientVerticesError
-from ..keys import Key
+from ..keys import KeyLike
 from ..mesh import Mesh
 from ..operators import build_operator
+from ..params import DEPENDS, Param, show
 from .base import EmbedReport, register_scheme
-from .common import make_report, radial_move
+from .common import FRAME, MIN_EIGENGAP, make_report, radial_move
 from .spoa import SPOA
 
 #: ``scale``: shrink the whole labelled side; ``cut``: the paper's G1/G2 (move the tail into (0, bσ))
@@ -65,27 +68,11 @@ _MESH_AMOUNTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: key leaves them out, so that settings which differ only in them share one calibration
 _DETECTION_ONLY = ("b", "statistic", "thresholds")
 
-#: what a parameter left out means depends on the embedding (see :class:`SpoaRobust`)
-_UNSET = object()
-
 #: defaults per embedding: ``scale`` at its measured best, ``cut`` at the paper's values
 DEFAULTS = {
     "scale": {"t_deg": 0.7, "b": 0.3, "snr_db": "spoa"},
     "cut": {"t_deg": 1.4, "b": 0.6, "snr_db": None},
 }
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _thresholds(values) -> tuple[float, ...]:
-    """``thresholds`` as a tuple of floats, each in (0, 10]; raises ``ConfigError`` otherwise."""
-    if isinstance(values, (str, bytes)) or not hasattr(values, "__len__") or len(values) == 0:
-        raise ConfigError(f"spoa-robust: thresholds must be a non-empty list of numbers, got {values!r}")
-    if not all(_is_number(b) and math.isfinite(b) and 0 < b <= 10 for b in values):
-        raise ConfigError(f"spoa-robust: every threshold must be a number in (0, 10], got {list(values)!r}")
-    return tuple(float(b) for b in values)
 
 
 def _energy_along(before: np.ndarray, step: np.ndarray) -> tuple[float, float, float]:
@@ -135,8 +122,7 @@ def _solve_side(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarr
 
 @register_scheme("spoa-robust")
 class SpoaRobust(SPOA):
-    """SPOA with an area-weighted frame and a smooth embedding (beyond the paper); see the
-    module notes.
+    """SPOA with an area-weighted frame and a smooth embedding (beyond the paper, docs/robust.md).
 
     Parameters
     ----------
@@ -226,70 +212,78 @@ class SpoaRobust(SPOA):
     1.4
     """
 
-    def __init__(
-        self,
-        frame: str = "area",
-        embedding: str = "scale",
-        strength: float = _UNSET,
-        snr_db: float | str | None = _UNSET,
-        statistic: str = "tail",
-        refresh: int = 0,
-        thresholds=_UNSET,
-        snr_margin_db=_UNSET,
-        **params,
-    ) -> None:
-        if statistic not in STATISTICS:
-            choices = ", ".join(STATISTICS)
-            raise ConfigError(f"spoa-robust: statistic must be one of {choices}, got {statistic!r}")
-        if embedding not in EMBEDDINGS:
-            choices = ", ".join(EMBEDDINGS)
-            raise ConfigError(f"spoa-robust: embedding must be one of {choices}, got {embedding!r}")
+    PARAMETERS = (
+        replace(SPOA.PARAMETERS[0], default=DEPENDS, default_text="0.7 with embedding=scale, 1.4 with cut"),
+        replace(SPOA.PARAMETERS[1], default=DEPENDS, default_text="0.3 with embedding=scale, 0.6 with cut",
+                meaning="tail threshold b·σ: what detection counts (eq 26), and with embedding=cut what is "
+                "moved (eq 17-20)"),
+        *SPOA.PARAMETERS[2:8],
+        replace(FRAME, default="area"),
+        MIN_EIGENGAP,
+        Param("embedding", "str", "scale", "scale: shrink the whole labelled side of each interval's d_r in "
+              "one linear solve; cut: the paper's G1/G2", choices=EMBEDDINGS),
+        Param("strength", "float", 0.75, "scale only: the share of each d_r removed (1 flattens the side); "
+              "used when snr_db is none", low=0, high=1, open_low=True),
+        Param("snr_db", "float", DEPENDS, "scale only: the SNR (eq 30) the strength is chosen for; spoa: "
+              "the paper's spoa's SNR on this mesh with this key; spoa-mesh: its mean over keys; none: use "
+              "strength",
+              unit="dB", also=(None, *SNR_MATCHES), default_text="'spoa' (none when strength is given)"),
+        Param("statistic", "str", "tail", "what detection scores: tail (the paper's D_w, eq 26-27), "
+              "tail-mean (its mean over thresholds), tail-contrast (less the opposite tails)",
+              choices=STATISTICS),
+        Param("thresholds", "floats", DEPENDS, "statistic tail-mean or tail-contrast only: the values of b "
+              "averaged", low=0, high=10, open_low=True,
+              default_text=",".join(f"{b:g}" for b in DEFAULT_THRESHOLDS)
+              + " with tail-mean or tail-contrast"),
+        Param("refresh", "int", 0, "scale only: corrections against the marked mesh's own operator and frame "
+              "(for heat, whose weights move with the vertices)", low=0, high=10),
+        Param("snr_margin_db", "float", 0.0, "snr_db=spoa-mesh only: aim the reference keys' mean SNR this "
+              "many dB above the paper's spoa; auto: two standard errors", unit="dB", low=0, high=10,
+              also=("auto",)),
+    )
+    SURVIVES = "as spoa, and decimation to 50 % on the Bunny, the Dino and the Horse"
+    COSTS = "the paper's spoa's SNR on the same mesh and key (one extra embedding per key)"
+    STRONGER = "a lower snr_db or a strength nearer 1 makes it stronger"
+
+    def __init__(self, **params: Any) -> None:
+        p = self.check_params(params)
+        embedding, statistic = p["embedding"], p["statistic"]
         defaults = DEFAULTS[embedding]
         for name in ("t_deg", "b"):
-            params.setdefault(name, defaults[name])
-        super().__init__(frame=frame, **params)
-        if snr_db is _UNSET:
-            snr_db = None if strength is not _UNSET else defaults["snr_db"]
-        strength = 0.75 if strength is _UNSET else strength
-        if not (_is_number(strength) and 0 < strength <= 1):
-            raise ConfigError(f"spoa-robust: strength must be in (0, 1], got {strength!r}")
-        if snr_db not in (None, *SNR_MATCHES) and not (_is_number(snr_db) and math.isfinite(snr_db)):
-            raise ConfigError(
-                f"spoa-robust: snr_db must be a finite number of dB, 'spoa' or 'spoa-mesh', got {snr_db!r}"
-            )
-        if not isinstance(refresh, (int, np.integer)) or isinstance(refresh, bool) or not 0 <= refresh <= 10:
-            raise ConfigError(f"spoa-robust: refresh must be an integer in 0..10, got {refresh!r}")
-        scale_only = {"refresh": bool(refresh), "snr_db": snr_db is not None}
-        for option, given in scale_only.items():
+            p.setdefault(name, defaults[name])
+        self._init_spoa(p)
+        if "snr_db" in params:
+            snr_db = p["snr_db"]
+        else:
+            snr_db = None if "strength" in params else defaults["snr_db"]
+        for option, given in {"refresh": bool(p["refresh"]), "snr_db": snr_db is not None}.items():
             if embedding == "cut" and given:
-                raise ConfigError(f"spoa-robust: {option} applies only to embedding='scale'")
+                value = snr_db if option == "snr_db" else p[option]
+                raise self.param_error(f"{option} applies only to embedding='scale', got {option} = "
+                                       f"{show(value)} with embedding='cut'")
         self._params.update(
             embedding=embedding,
-            strength=float(strength),
-            snr_db=snr_db if snr_db in (None, *SNR_MATCHES) else float(snr_db),
+            strength=p["strength"],
+            snr_db=snr_db,
             statistic=statistic,
-            refresh=int(refresh),
+            refresh=p["refresh"],
         )
         if statistic in MULTI_THRESHOLD:
-            chosen = DEFAULT_THRESHOLDS if thresholds is _UNSET else thresholds
-            self._params["thresholds"] = _thresholds(chosen)
-        elif thresholds is not _UNSET:
-            raise ConfigError(
-                "spoa-robust: thresholds applies only to statistic='tail-mean' or 'tail-contrast'"
-            )
-        if snr_margin_db is not _UNSET:
-            self._set_margin(snr_margin_db)
+            self._params["thresholds"] = p.get("thresholds", DEFAULT_THRESHOLDS)
+        elif "thresholds" in params:
+            raise self.param_error(f"thresholds applies only to statistic='tail-mean' or 'tail-contrast', "
+                                   f"got thresholds = {show(p['thresholds'])} with statistic={statistic!r}")
+        if "snr_margin_db" in params:
+            self._set_margin(p["snr_margin_db"])
 
     def _set_margin(self, margin) -> None:
-        """Check ``snr_margin_db`` and keep it (only when not 0: settings without a margin keep
-        their parameters, so stored results stay valid)."""
+        """Keep a checked ``snr_margin_db`` (only when not 0: settings without a margin keep their
+        parameters, so stored results stay valid)."""
         if self._params["snr_db"] != "spoa-mesh":
-            raise ConfigError("spoa-robust: snr_margin_db applies only to snr_db='spoa-mesh'")
-        if margin != "auto" and not (_is_number(margin) and 0 <= margin <= 10):
-            raise ConfigError(f"spoa-robust: snr_margin_db must be a number of dB in [0, 10] or 'auto', "
-                              f"got {margin!r}")
+            raise self.param_error(f"snr_margin_db applies only to snr_db='spoa-mesh', got snr_margin_db = "
+                                   f"{show(margin)} with snr_db = {show(self._params['snr_db'])}")
         if margin != 0:
-            self._params["snr_margin_db"] = margin if margin == "auto" else float(margin)
+            self._params["snr_margin_db"] = margin
 
     @property
     def detection_only_params(self) -> frozenset[str]:
@@ -303,12 +297,12 @@ class SpoaRobust(SPOA):
         contrast = self._params["statistic"] == "tail-contrast"
         return self._tail_ratios(prepared, keys, self._params["thresholds"], contrast).mean(axis=0)
 
-    def embed(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+    def embed(self, mesh: Mesh, key: KeyLike) -> tuple[Mesh, EmbedReport]:
         if self._params["embedding"] == "cut":
             return super().embed(mesh, key)
         return self._embed_scaled(mesh, key)
 
-    def _faithful_snr(self, mesh: Mesh, key: Key) -> float:
+    def _faithful_snr(self, mesh: Mesh, key: KeyLike) -> float:
         """SNR (eq 30) of the paper's ``spoa`` (its defaults) on this mesh with this key."""
         return float(SPOA().embed(mesh, key)[1].snr_db)
 
@@ -370,7 +364,7 @@ class SpoaRobust(SPOA):
             V = new if share == 1.0 else V + share * (new - V)
         return V, strength, done, moved, frame
 
-    def _marked_by_budget(self, mesh: Mesh, op, key: Key, starts: np.ndarray, w: np.ndarray):
+    def _marked_by_budget(self, mesh: Mesh, op, key: KeyLike, starts: np.ndarray, w: np.ndarray):
         """The vertices marked at this key's own SNR target (``snr_db`` a number or ``"spoa"``) or
         at ``strength`` (``snr_db=None``): a correction that would overspend the target is applied
         only in part, and is the last.  With the strength, the corrections made, the vertices the
@@ -467,7 +461,7 @@ class SpoaRobust(SPOA):
         cache[settings] = amount, target, float(margin)
         return amount, target, float(margin)
 
-    def _embed_scaled(self, mesh: Mesh, key: Key) -> tuple[Mesh, EmbedReport]:
+    def _embed_scaled(self, mesh: Mesh, key: KeyLike) -> tuple[Mesh, EmbedReport]:
         p = self._params
         op = self._operator(mesh)
         if op.radial_weights_t is None and not hasattr(op, "apply_linear"):
