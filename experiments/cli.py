@@ -1,11 +1,13 @@
-"""The ``meshmark`` command line: embed, detect, info, attack, drift, operators, run, plot.
+"""The ``meshmark`` command line: keygen, embed, detect, info, attack, schemes, attacks, drift,
+operators, run, plot.
 
 Exit status: 0 when the command ran (whether or not a watermark was detected), 2 for
 bad input or usage (one line on stderr naming the file and the problem), 1 for an
-internal error (set ``MESHMARK_DEBUG=1`` to see its traceback).
+internal error (set ``MESHMARK_DEBUG=1`` to see its traceback), 130 when interrupted.
 
 Keys can come from ``--key`` (visible in shell history and process lists),
-``--key-file PATH`` (first line of the file) or the ``MESHMARK_KEY`` environment
+``--key-file PATH`` (a key file made by ``meshmark keygen``, which also gives the scheme and
+its parameters, or a file whose first line is the key) or the ``MESHMARK_KEY`` environment
 variable, in that order of precedence.
 """
 
@@ -14,7 +16,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sys
+import textwrap
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +33,10 @@ KEY_HELP = (
     "watermark key. Prefer --key-file PATH or the MESHMARK_KEY environment variable: "
     "--key is visible in shell history and process lists"
 )
+KEY_FILE_HELP = (
+    "a key file made by meshmark keygen (it gives the scheme and its parameters too), or a file whose "
+    "first line is the key"
+)
 
 
 class UsageError(MeshmarkError):
@@ -35,37 +44,45 @@ class UsageError(MeshmarkError):
 
 
 def _parse_params(items: list[str] | None) -> dict[str, Any]:
-    """``name=value`` pairs; values are read as YAML scalars (1.4, true, mean)."""
-    import yaml
+    """``--param NAME=VALUE`` items (:func:`meshmark.params.parse_assignments`)."""
+    from meshmark.params import parse_assignments
 
-    params: dict[str, Any] = {}
-    for item in items or []:
-        name, sep, text = item.partition("=")
-        if not sep or not name.strip():
-            raise UsageError(f"--param {item!r} is not name=value (e.g. --param t_deg=1.4)")
-        try:
-            params[name.strip()] = yaml.safe_load(text) if text.strip() else ""
-        except yaml.YAMLError:
-            params[name.strip()] = text
-    return params
+    return parse_assignments(items)
 
 
-def _read_key(args: argparse.Namespace) -> str:
+def _read_key(args: argparse.Namespace):
+    """The key: ``--key`` text, a :class:`meshmark.Key` read from ``--key-file``, or ``MESHMARK_KEY``."""
     if getattr(args, "key", None):
         return args.key
     if getattr(args, "key_file", None):
-        path = Path(args.key_file)
-        try:
-            text = path.read_text(encoding="utf-8").splitlines()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UsageError(f"{path}: cannot read the key file ({exc.__class__.__name__})") from None
-        if not text or not text[0].strip():
-            raise UsageError(f"{path}: the key file is empty; put the key on its first line")
-        return text[0].strip()
+        from meshmark.keys import Key
+
+        return Key.load(args.key_file)
     env = os.environ.get("MESHMARK_KEY")
     if env:
         return env
-    raise UsageError("no key given: use --key-file PATH, the MESHMARK_KEY variable, or --key KEY")
+    raise UsageError("no key given: use --key-file PATH (make one with meshmark keygen), the MESHMARK_KEY "
+                     "variable, or --key KEY")
+
+
+def _flag_text(name: str, value: Any) -> str:
+    """A setting as the command line gives it, for messages."""
+    from meshmark.params import show
+
+    if name == "scheme":
+        return f"--scheme {value}"
+    text = show(value)
+    return f"--param {name}={text.strip(chr(39))}"
+
+
+def _key_text(key) -> str:
+    """The key as reports name it: its fingerprint (never the secret) and where it came from."""
+    from meshmark.keys import Key, key_fingerprint
+
+    if isinstance(key, Key):
+        where = f" (key file {key.path})" if key.path else ""
+        return f"key {key.fingerprint}{where}"
+    return f"key {key_fingerprint(key)}"
 
 
 def _limits(args: argparse.Namespace):
@@ -97,10 +114,12 @@ def _check_output(inp: str, out: str) -> None:
         raise UsageError(f"{out}: the output would overwrite the input; choose another path")
 
 
-def _scheme(args: argparse.Namespace):
-    from meshmark.schemes import get_scheme
+def _scheme(args: argparse.Namespace, key, *, detecting: bool = False):
+    """The scheme of ``--scheme`` and ``--param``, or of the key file (a disagreeing flag is an error)."""
+    from meshmark.keys import resolve_scheme
 
-    return get_scheme(args.scheme, **_parse_params(args.param))
+    return resolve_scheme(key, args.scheme, _parse_params(args.param), detecting=detecting,
+                          given_text=_flag_text)
 
 
 def _emit(args: argparse.Namespace, payload: dict, lines: list[str]) -> None:
@@ -110,29 +129,73 @@ def _emit(args: argparse.Namespace, payload: dict, lines: list[str]) -> None:
         print("\n".join(lines))
 
 
+def _lossy(path: str) -> bool:
+    """Whether a mesh written to ``path`` loses the float64 coordinates (STL)."""
+    return Path(path).name.lower().endswith(".stl")
+
+
+def _save_verified(marked, path: str, verify: Callable[[Any], None], allow_lossy: bool) -> list[str]:
+    """Save ``marked`` to ``path`` once ``verify`` has accepted the mesh as the file will hold it.
+
+    A lossless file holds the mesh bit for bit, so the mesh itself is verified, then written. A
+    lossy one (``--allow-lossy``) is written to a hidden name beside ``path``, read back, verified,
+    and only then renamed into place; if verification fails, nothing is left.
+    """
+    from meshmark.io import load, save
+
+    if not (allow_lossy and _lossy(path)):
+        verify(marked)
+        return save(marked, path, allow_lossy=allow_lossy)
+    import secrets
+
+    target = Path(path)
+    temporary = target.with_name(f".meshmark-{secrets.token_hex(6)}-{target.name}")
+    try:
+        warnings = save(marked, temporary, allow_lossy=True)
+        verify(load(temporary))
+        os.replace(temporary, target)
+    finally:
+        temporary.unlink(missing_ok=True)
+    return [w.replace(str(temporary), path) for w in warnings]
+
+
 def cmd_embed(args: argparse.Namespace) -> int:
-    from meshmark.io import save
+    from meshmark.errors import EmbedVerificationError
+    from meshmark.io import check_target
+    from meshmark.keys import canonical_key, key_fingerprint, weak_key_warning
 
     _check_output(args.input, args.output)
-    from meshmark.keys import weak_key_warning
-
-    scheme = _scheme(args)
     key = _read_key(args)
+    scheme = _scheme(args, key)
     weak = weak_key_warning(key)
+    check_target(args.output, allow_lossy=args.allow_lossy)  # before any work
     mesh = _load_mesh(args.input, args)
-    marked, report = scheme.embed(mesh, key)
-    warnings = save(marked, args.output)
+    secret = canonical_key(key)
+    marked, report = scheme.embed(mesh, secret)
+
+    def verify(stored) -> None:
+        try:
+            scheme.verify(stored, secret, report)
+        except EmbedVerificationError as exc:
+            message = f"{args.output} was not written: {exc}"
+            raise EmbedVerificationError(message, exc.report, exc.result) from None
+
+    warnings = _save_verified(marked, args.output, verify, args.allow_lossy)
     if weak:
         warnings.insert(0, weak)
     info = report.to_dict()
     details = info.pop("details")
     details.pop("interval_ratios", None)
     details.pop("moved_per_pass", None)
-    payload = {"output": args.output, **info, "details": details, "warnings": warnings}
+    payload = {"output": args.output, "key_fingerprint": key_fingerprint(key), **info,
+               "details": details, "warnings": warnings}
+    stored = "float32" if _lossy(args.output) else "float64"
     lines = [
-        f"wrote {args.output} ({marked.n_vertices} vertices, {marked.n_faces} faces, float64)",
-        f"scheme {report.scheme}  SNR {report.snr_db:.2f} dB (eq 30)  "
-        f"centred SNR {report.centred_snr_db:.2f} dB",
+        f"wrote {args.output} ({marked.n_vertices} vertices, {marked.n_faces} faces, {stored})",
+        f"verified: {_verdict_text(report.score, report.threshold, True)}, detected with the same key and "
+        "settings at the default p_fa 1e-06",
+        f"{_key_text(key)}, scheme {report.scheme}",
+        f"SNR {report.snr_db:.2f} dB (eq 30)  centred SNR {report.centred_snr_db:.2f} dB",
         f"displacement rms {report.rms_displacement:.3g}  max {report.max_displacement:.3g} "
         f"(of the bbox diagonal), {report.moved_vertices} vertices moved",
         f"passes {report.iterations}  converged {report.converged}  ratio reached D_w = {report.ratio:.4f}",
@@ -143,24 +206,123 @@ def cmd_embed(args: argparse.Namespace) -> int:
     return 0
 
 
+def _verdict_text(z: float, threshold: float, detected: bool) -> str:
+    """``z = 21.4 > 4.75``, with as many decimals as the comparison shown needs to be right."""
+    for digits in range(1, 7):
+        shown_z, shown_t = f"{z:.{digits}f}", f"{threshold:.{max(2, digits)}f}"
+        if (float(shown_z) > float(shown_t)) if detected else (float(shown_z) < float(shown_t)):
+            break
+    return f"z = {shown_z} {'>' if detected else '≤'} {shown_t}"
+
+
+def verdict(result) -> str:
+    """The first line of ``meshmark detect``: ``marked: z = 21.4 > 4.75 (p ≈ 3e-101)`` or
+    ``not marked: z = 0.6 ≤ 4.75``.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as R
+    >>> verdict(R(score=21.43, threshold=4.7534, detected=True, p_value=3.2e-101))
+    'marked: z = 21.4 > 4.75 (p ≈ 3e-101)'
+    >>> verdict(R(score=0.55, threshold=4.7534, detected=False, p_value=0.29))
+    'not marked: z = 0.6 ≤ 4.75'
+    >>> verdict(R(score=4.751, threshold=4.7534, detected=False, p_value=1e-6))
+    'not marked: z = 4.751 ≤ 4.753'
+    """
+    text = _verdict_text(result.score, result.threshold, result.detected)
+    if not result.detected:
+        return f"not marked: {text}"
+    p = f"p ≈ {result.p_value:.0e}" if result.p_value > 0 else "p < 1e-300"
+    return f"marked: {text} ({p})"
+
+
 def cmd_detect(args: argparse.Namespace) -> int:
-    scheme = _scheme(args)
+    from meshmark.keys import Key, canonical_key, key_fingerprint
+
     key = _read_key(args)
+    scheme = _scheme(args, key, detecting=True)
     limits = _limits(args)
     mesh = _load_mesh(args.input, args)
     with limits.time_limit(f"detection of {args.input}"):
-        result = scheme.detect(mesh, key, n_reference=args.n_reference, p_fa=args.p_fa)
-    payload = result.to_dict()
-    payload["input"] = args.input
-    verdict = "DETECTED" if result.detected else "not detected"
+        result = scheme.detect(mesh, canonical_key(key), n_reference=args.n_reference, p_fa=args.p_fa)
+    payload = {"input": args.input, "key_fingerprint": key_fingerprint(key), "verdict": verdict(result),
+               **result.to_dict(), "scheme_params": scheme.params}
+    sign = 1.0 if scheme.higher_is_marked else -1.0
+    direction = "higher" if scheme.higher_is_marked else "lower"
     lines = [
-        f"{args.input}: watermark {verdict} ({result.scheme})",
-        f"score {result.score:.3f} (z against {result.n_reference} reference keys)  "
-        f"threshold {result.threshold:.3f} (p_fa {result.p_fa:g})  p-value {result.p_value:.3g}",
-        f"paper ratio D_w {result.ratio:.4f}  reference keys {result.null_mean:+.4f} "
-        f"± {result.null_std:.4f} (oriented)  axis {result.orientation}",
+        verdict(result),
+        f"{args.input}: scheme {result.scheme}, {_key_text(key)}",
+        f"z is the key's score against {result.n_reference} reference keys scored on this mesh; above "
+        f"{result.threshold:.2f} the chance that an unmarked mesh reads so high is below p_fa "
+        f"{result.p_fa:g}",
+        f"ratio {result.ratio:.4f} for the key (the paper's D_w for poa and spoa), "
+        f"{sign * result.null_mean:.4f} ± {result.null_std:.4f} for the reference keys ({direction} is more "
+        "marked)",
+    ]
+    if not result.detected and not (isinstance(key, Key) and key.settings):
+        lines.append("note: this key records no scheme or settings; a mesh marked with others reads as not "
+                     "marked: give the embedding's --scheme and --param, or use a key file from meshmark "
+                     "keygen")
+    _emit(args, payload, lines)
+    return 0
+
+
+def cmd_keygen(args: argparse.Namespace) -> int:
+    from meshmark.keys import Key
+
+    key = Key.generate(args.scheme or "spoa", **_parse_params(args.param))
+    key.save(args.output)
+    payload = {"output": args.output, "fingerprint": key.fingerprint, "scheme": key.scheme,
+               "params": key.params, "meshmark_version": key.version, "mode": "0600"}
+    lines = [
+        f"wrote {args.output}: {key.describe()}",
+        "mode 0600; keep it secret, and keep a copy: without it the mark cannot be checked "
+        f"(meshmark embed IN OUT --key-file {args.output})",
     ]
     _emit(args, payload, lines)
+    return 0
+
+
+def cmd_schemes(args: argparse.Namespace) -> int:
+    from meshmark.schemes import describe_scheme, scheme_names
+    from meshmark.schemes.base import scheme_class
+
+    if args.name:
+        cls = scheme_class(args.name)
+        payload = {"name": args.name, "summary": cls.summary(), "survives": cls.SURVIVES, "costs": cls.COSTS,
+                   "parameters": [p.row() for p in cls.parameter_specs().values()]}
+        _emit(args, payload, [describe_scheme(args.name)])
+        return 0
+    rows = []
+    for name in scheme_names():
+        cls = scheme_class(name)
+        rows.append({"name": name, "summary": cls.summary(), "survives": cls.SURVIVES, "costs": cls.COSTS})
+    width = max(len(r["name"]) for r in rows)
+    lines = [f"{r['name']:<{width}}  survives {r['survives'] or '(not stated)'}; "
+             f"costs {r['costs'] or '(not stated)'}" for r in rows]
+    lines.append("meshmark schemes NAME lists a scheme's parameters")
+    _emit(args, {"schemes": rows}, lines)
+    return 0
+
+
+def cmd_attacks(args: argparse.Namespace) -> int:
+    import attacks
+
+    if args.name:
+        info = attacks.attack_info(args.name)
+        payload = {"name": info.name, "summary": info.summary, "level": info.valid_levels_text(),
+                   "levels": list(info.levels), "randomised": info.randomised,
+                   "keeps_vertex_order": info.keeps_vertex_order,
+                   "parameters": [p.row() for p in info.specs.values()]}
+        _emit(args, payload, [info.describe()])
+        return 0
+    infos = [attacks.attack_info(name) for name in attacks.attack_names()]
+    rows = [{"name": i.name, "summary": i.summary, "level": i.valid_levels_text()} for i in infos]
+    width = max(len(r["name"]) for r in rows)
+    lines = [f"{r['name']:<{width}}  {r['summary']} Level: {r['level']}." for r in rows]
+    lines.append("meshmark attacks NAME lists an attack's level and parameters; chain them with "
+                 "meshmark attack IN OUT --attack NAME:LEVEL --attack ...")
+    _emit(args, {"attacks": rows}, lines)
     return 0
 
 
@@ -238,31 +400,46 @@ def cmd_drift(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_attack(args: argparse.Namespace) -> int:
+def _attack_steps(args: argparse.Namespace, params: dict[str, Any]) -> list[Any]:
+    """The chain of ``--attack NAME[:LEVEL]`` (``--level`` for a single attack given without one)."""
     import attacks
-    from meshmark.io import save
 
-    _check_output(args.input, args.output)
-    params = _parse_params(args.param)
+    if args.level is not None and len(args.attack) != 1:
+        raise UsageError("--level applies to a single --attack; give each attack of a chain its level as "
+                         "--attack NAME:LEVEL")
     steps: list[Any] = []
     for spec in args.attack:
-        if ":" in spec:
-            steps.append(attacks.parse_attack_spec(spec))
-        elif args.level is not None:
-            steps.append(attacks.parse_attack_spec(f"{spec}:{args.level}"))
-        else:
-            steps.append(attacks.parse_attack_spec(spec))
+        name, level = attacks.parse_attack_spec(spec)
+        if args.level is not None:
+            _, given = attacks.parse_attack_spec(f"{name}:{args.level}")
+            if ":" in spec and given != level:
+                raise UsageError(f"--attack {spec} gives level {level} and --level gives {args.level}; give "
+                                 f"the level once (--attack {name}:{args.level}, or --attack {name} --level "
+                                 f"{args.level})")
+            level = given
+        steps.append((name, level))
     if params:
         if len(steps) != 1:
             raise UsageError("--param applies to a single --attack; give one attack or no params")
         steps = [(steps[0][0], steps[0][1], params)]
+    return steps
+
+
+def cmd_attack(args: argparse.Namespace) -> int:
+    import attacks
+    from meshmark.io import check_target, save
+
+    _check_output(args.input, args.output)
+    steps = _attack_steps(args, _parse_params(args.param))
+    check_target(args.output, allow_lossy=args.allow_lossy)  # before any work
     mesh = _load_mesh(args.input, args)
     out, facts = attacks.apply_chain(mesh, steps, seed=args.seed)
-    warnings = save(out, args.output)
+    warnings = save(out, args.output, allow_lossy=args.allow_lossy)
     payload = {"output": args.output, "facts": facts, "warnings": warnings}
     lines = [f"wrote {args.output} ({out.n_vertices} vertices, {out.n_faces} faces)"]
     for f in facts:
         lines.append("  " + ", ".join(f"{k}={v}" for k, v in f.items() if not isinstance(v, dict)))
+    lines += [f"warning: {w}" for w in warnings]
     _emit(args, payload, lines)
     return 0
 
@@ -287,12 +464,18 @@ def cmd_operators(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from experiments.runner import run
+    from experiments.runner import RunInterrupted, run
 
-    run(
-        args.config, keys=args.keys, workers=args.workers, executor=args.executor,
-        address=args.address, out_dir=args.out, figures=not args.no_figures,
-    )
+    try:
+        run(
+            args.config, keys=args.keys, workers=args.workers, executor=args.executor,
+            address=args.address, out_dir=args.out, figures=not args.no_figures,
+        )
+    except RunInterrupted as exc:  # Ctrl-C: every finished task is saved
+        command = shlex.join(["meshmark", *args.argv])
+        print(f"meshmark: interrupted: {exc}; the same command resumes where this run stopped: {command}",
+              file=sys.stderr)
+        return 130
     return 0
 
 
@@ -304,11 +487,80 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose epilog may be a callable, called only when the help is shown (it
+    reads the scheme and attack registries)."""
+
+    def format_help(self) -> str:
+        if callable(self.epilog):
+            self.epilog = self.epilog()
+        return super().format_help()
+
+
+def _wrap(text: str, indent: str = "  ") -> str:
+    return textwrap.fill(text, width=100, initial_indent=indent, subsequent_indent=indent + "    ")
+
+
+def _default_text(spec) -> str:
+    """``name=default`` as typed on the command line, or ``name (how the default is chosen)``."""
+    from meshmark.params import show
+
+    if spec.default_text:
+        return f"{spec.name} ({spec.default_text})"
+    return f"{spec.name}={show(spec.default).strip(chr(39))}"
+
+
+def schemes_epilog() -> str:
+    """Help text: every scheme and its parameters, and the ``--param`` syntax."""
+    from meshmark.params import SYNTAX
+    from meshmark.schemes import scheme_names
+    from meshmark.schemes.base import scheme_class
+
+    lines = ["schemes and their parameters (meshmark schemes NAME: type, unit, valid values, default and "
+             "meaning of each):"]
+    for name in scheme_names():
+        specs = scheme_class(name).parameter_specs().values()
+        lines.append(_wrap(f"{name}: " + ", ".join(_default_text(p) for p in specs)))
+    lines += ["", _wrap(f"--param: {SYNTAX}.", ""), "",
+              _wrap("keys: --key-file KEYFILE (made by meshmark keygen) gives the scheme and its parameters; "
+                    "a --scheme or --param that disagrees with it is an error. --key-file with a one-line "
+                    "key, MESHMARK_KEY or --key give the key alone (the scheme is then --scheme, default "
+                    "spoa).", "")]
+    return "\n".join(lines)
+
+
+def attacks_epilog() -> str:
+    """Help text: every attack, its level and its parameters."""
+    import attacks
+    from meshmark.params import SYNTAX
+
+    lines = ["attacks (meshmark attacks NAME explains the level and each parameter):"]
+    for name in attacks.attack_names():
+        info = attacks.attack_info(name)
+        params = ", ".join(_default_text(p) for p in info.specs.values()) or "no parameters"
+        lines.append(_wrap(f"{name}: level {info.valid_levels_text()}; {params}"))
+    lines += ["", _wrap(f"--param: {SYNTAX}.", "")]
+    return "\n".join(lines)
+
+
+def main_epilog() -> str:
+    import attacks
+    from meshmark.schemes import scheme_names
+
+    return "\n".join([
+        _wrap(f"schemes: {', '.join(scheme_names())} (meshmark schemes [NAME])", ""),
+        _wrap(f"attacks: {', '.join(attacks.attack_names())} (meshmark attacks [NAME])", ""),
+        _wrap("keys: meshmark keygen KEYFILE --scheme NAME makes a key file; embed and detect with "
+              "--key-file KEYFILE then need no scheme flag.", ""),
+    ])
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    raw = argparse.RawDescriptionHelpFormatter
+    parser = _Parser(
         prog="meshmark",
         description="Blind robust watermarking of 3D triangle meshes (POA/SPOA, Zafeiriou et al. 2005).",
-        epilog="Keys: --key-file PATH or MESHMARK_KEY keep the key out of shell history.",
+        epilog=main_epilog, formatter_class=raw,
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -320,22 +572,45 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--max-bytes", type=int, help="largest file accepted, bytes "
                        "(default from MESHMARK_MAX_BYTES, else 4 GiB)")
 
-    def scheme_args(p):
-        p.add_argument("--scheme", default="spoa", help="registered scheme (spoa, poa, ...)")
-        p.add_argument("--key", help=KEY_HELP)
-        p.add_argument("--key-file", help="read the key from the first line of this file")
+    def param_arg(p, what):
         p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                       help="scheme parameter, repeatable (e.g. t_deg=1.4, b=0.6, operator=mean)")
+                       help=f"{what} parameter, repeatable (e.g. t_deg=1.4, operator_params.k=8, "
+                       "thresholds=0.2,0.3); see below")
+
+    def scheme_args(p):
+        p.add_argument("--scheme", help="registered scheme (default: the key file's, else spoa); see below")
+        p.add_argument("--key", help=KEY_HELP)
+        p.add_argument("--key-file", help=KEY_FILE_HELP)
+        param_arg(p, "scheme")
         p.add_argument("--json", action="store_true", help="print one JSON object")
 
-    p = sub.add_parser("embed", help="watermark a mesh", description="Watermark INPUT into OUTPUT (float64).")
+    p = sub.add_parser("keygen", help="make a key file: a random secret with its scheme and parameters",
+                       description="Write a new key file OUTPUT (JSON, mode 0600, never overwritten): a "
+                       "256-bit secret from the secrets module, the scheme and every parameter resolved "
+                       "to its value, the meshmark version and the key's fingerprint.",
+                       epilog=schemes_epilog, formatter_class=raw)
+    p.add_argument("output")
+    p.add_argument("--scheme", help="registered scheme (default spoa); see below")
+    param_arg(p, "scheme")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_keygen)
+
+    p = sub.add_parser("embed", help="watermark a mesh",
+                       description="Watermark INPUT into OUTPUT (float64). The mark is detected in the mesh "
+                       "to be written, with the same key and settings at the default p_fa, before anything "
+                       "is written: if it is not found, nothing is written and the command exits 2.",
+                       epilog=schemes_epilog, formatter_class=raw)
     p.add_argument("input")
     p.add_argument("output")
     scheme_args(p)
+    p.add_argument("--allow-lossy", action="store_true", help="allow a format that stores float32 "
+                   "coordinates (STL); the mark is verified in the mesh as that file holds it")
     limit_args(p)
     p.set_defaults(func=cmd_embed)
 
-    p = sub.add_parser("detect", help="blind detection with a calibrated decision")
+    p = sub.add_parser("detect", help="blind detection with a calibrated decision",
+                       description="Detect the key's mark in INPUT. The first line is the verdict; --json "
+                       "prints every field.", epilog=schemes_epilog, formatter_class=raw)
     p.add_argument("input")
     scheme_args(p)
     p.add_argument("--n-reference", type=int, default=256, help="reference keys for the null (default 256)")
@@ -351,17 +626,33 @@ def build_parser() -> argparse.ArgumentParser:
     limit_args(p)
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("attack", help="apply an attack or a chain of attacks")
+    p = sub.add_parser("attack", help="apply an attack or a chain of attacks", epilog=attacks_epilog,
+                       formatter_class=raw)
     p.add_argument("input")
     p.add_argument("output")
     p.add_argument("--attack", action="append", required=True, metavar="NAME[:LEVEL]",
                    help="attack name, optionally with its level; repeat for a chain")
     p.add_argument("--level", help="level of a single --attack given without one")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--param", action="append", metavar="NAME=VALUE")
+    param_arg(p, "attack")
+    p.add_argument("--allow-lossy", action="store_true", help="allow a format that stores float32 "
+                   "coordinates (STL)")
     p.add_argument("--json", action="store_true")
     limit_args(p)
     p.set_defaults(func=cmd_attack)
+
+    p = sub.add_parser("schemes", help="the schemes: what each survives and costs; NAME: its parameters",
+                       epilog=schemes_epilog, formatter_class=raw)
+    p.add_argument("name", nargs="?", help="a scheme: list its parameters (type, unit, valid values, "
+                   "default, meaning)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_schemes)
+
+    p = sub.add_parser("attacks", help="the attacks and their levels; NAME: its level and parameters",
+                       epilog=attacks_epilog, formatter_class=raw)
+    p.add_argument("name", nargs="?", help="an attack: its level and parameters")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_attacks)
 
     p = sub.add_parser("drift", help="how far each frame's principal axis and centre move under decimation",
                        description="Angle between the principal axes of each mesh and of the mesh decimated, "
@@ -411,6 +702,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return int(args.func(args) or 0)
     except MeshmarkError as exc:

@@ -1,7 +1,8 @@
 """Experiment configuration: YAML read with ``yaml.safe_load``, validated with pydantic.
 
 Everything a run needs is checked before any work starts — field names and types, that
-every mesh exists, that every scheme can be built with its parameters, that every
+every mesh exists and loads as a valid mesh, that every scheme can be built with its parameters
+(each checked against the scheme's table, as the API and the command line check them), that every
 attack is known and its levels and parameters are valid (through the attack registry).
 Any problem raises :class:`meshmark.errors.ConfigError` with one line that names the
 config file and the field.
@@ -351,10 +352,23 @@ def resolve_attack(spec: AttackSpec) -> ResolvedAttack:
     )
 
 
+def _check_meshes(paths: list[str]) -> None:
+    """Load every mesh file (the loader checks it: format, counts, NaN, indices), so that a bad
+    one fails the config's validation, not a task."""
+    from meshmark.io import load
+
+    for index, mesh_path in enumerate(paths):
+        try:
+            load(mesh_path)
+        except MeshmarkError as exc:
+            raise ConfigError(f"meshes[{index}]: {exc}") from None
+
+
 def resolve_config(
-    path: str | Path, *, keys: int | None = None, check_executor: bool = True
+    path: str | Path, *, keys: int | None = None, check_executor: bool = True, check_meshes: bool = True,
 ) -> ResolvedConfig:
-    """Fully validate a config before any work: fields, meshes, schemes, attacks.
+    """Fully validate a config before any work: fields, meshes (each loaded and checked), schemes,
+    attacks.
 
     Parameters
     ----------
@@ -362,6 +376,10 @@ def resolve_config(
         The YAML config.
     keys : int, optional
         Override of both key counts (``keys.correct`` and ``keys.wrong``).
+    check_executor : bool
+        Check that the executor's packages are installed.
+    check_meshes : bool
+        Load every mesh (a bad file is a :class:`ConfigError` naming it).
 
     Raises
     ------
@@ -390,6 +408,8 @@ def resolve_config(
             labels.append(label)
             paths.append(mesh_path)
         shipped = [spec in data.names() for spec in config.meshes]
+        if check_meshes:
+            _check_meshes(paths)
         if len(set(paths)) != len(paths):
             raise ConfigError("meshes: the same mesh is listed twice")
         if len(set(labels)) != len(labels):
@@ -399,8 +419,6 @@ def resolve_config(
             where = "scheme" if config.scheme is not None else f"schemes[{index}]"
             try:
                 scheme = get_scheme(spec.name, **spec.params)
-            except TypeError as exc:
-                raise ConfigError(f"{where} {spec.name!r}: {exc}") from None
             except MeshmarkError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
             base = len(schemes)

@@ -62,13 +62,19 @@ def _local(function: Callable, tasks: Sequence[Any], workers: int) -> Iterator[t
 
 
 def _exit_with_parent(parent: int, interval: float = 1.0) -> None:
-    """Worker initializer: exit as soon as the process that started the pool is gone.
+    """Worker initializer: exit as soon as the process that started the pool is gone, and leave
+    Ctrl-C to it.
 
     A killed run (SIGTERM, SIGKILL, a closed terminal) would otherwise leave its workers
-    computing their tasks for minutes, competing with whatever runs next.
+    computing their tasks for minutes, competing with whatever runs next.  Ctrl-C reaches every
+    process of the terminal's group: the workers ignore it, and the run that started them stops
+    them (:func:`_stop_workers`), so that no half-done task is reported as failed.
     """
+    import signal
     import threading
     import time
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         while os.getppid() == parent:
@@ -78,9 +84,25 @@ def _exit_with_parent(parent: int, interval: float = 1.0) -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
+def _stop_workers(pool: ProcessPoolExecutor, grace: float = 0.5) -> None:
+    """Terminate a pool's worker processes now (their running tasks are lost), killing any that
+    has not exited after ``grace`` seconds."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.terminate()
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.join(grace)
+            if process.is_alive():
+                process.kill()
+                process.join(grace)
+
+
 def _local_pool(function: Callable, tasks: Sequence[Any], workers: int, context) -> Iterator[tuple[Any, Any]]:
     pool = ProcessPoolExecutor(max_workers=min(workers, max(1, len(tasks))), mp_context=context,
                                initializer=_exit_with_parent, initargs=(os.getpid(),))
+    finished = False
     try:
         # keep at most 2 tasks per worker in flight so an interruption loses little work
         pending = {}
@@ -94,8 +116,11 @@ def _local_pool(function: Callable, tasks: Sequence[Any], workers: int, context)
             for future in done:
                 task = pending.pop(future)
                 yield task, future.result()
+        finished = True
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if not finished:  # interrupted (Ctrl-C), a task failed, or the caller stopped reading: stop now
+            _stop_workers(pool)
+        pool.shutdown(wait=finished, cancel_futures=True)
 
 
 def _dask(

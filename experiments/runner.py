@@ -67,6 +67,15 @@ WORK_PER_TASK = 120
 LOCK_NAME = ".lock"
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a run: ``saved`` of ``total`` tasks are in ``shards`` (each finished task's
+    shard is written as soon as it finishes), and running the same config again resumes."""
+
+    def __init__(self, saved: int, total: int, shards: Path) -> None:
+        super().__init__(f"{saved} of {total} tasks are saved in {shards}")
+        self.saved, self.total, self.shards = saved, total, shards
+
+
 # ---- lock ------------------------------------------------------------------------------------
 def _pid_alive(pid: int) -> bool:
     try:
@@ -395,6 +404,7 @@ def run(
 
             bar = tqdm(total=len(tasks), initial=len(tasks) - len(pending), desc=config.name,
                        unit="task", dynamic_ncols=True)
+        results = None
         try:
             results = run_tasks(run_task, pending, kind=kind, workers=n_workers, address=address)
             for task, result in results:
@@ -405,7 +415,12 @@ def run(
                         timing[part] += float(frame[f"t_{part}"].sum())
                 if bar is not None:
                     bar.update(1)
+        except KeyboardInterrupt:
+            _close(results)  # stops the workers now
+            saved = sum(shard_path(shards_dir, task["id"]).is_file() for task in tasks)
+            raise RunInterrupted(saved, len(tasks), shards_dir) from None
         finally:
+            _close(results)
             if bar is not None:
                 bar.close()
         compute_wall = time.perf_counter() - compute_start
@@ -491,6 +506,13 @@ def run(
     return summary
 
 
+def _close(results: Any) -> None:
+    """Close the executor's generator (its workers stop at once), if it is one."""
+    close = getattr(results, "close", None)
+    if close is not None:
+        close()
+
+
 def compare_trials(a: pd.DataFrame, b: pd.DataFrame) -> bool:
     """Whether two trial tables hold the same trials (times excluded)."""
     drop = [c for c in TIME_COLUMNS if c in a.columns]
@@ -501,4 +523,4 @@ def compare_trials(a: pd.DataFrame, b: pd.DataFrame) -> bool:
     return bool(left.equals(right))
 
 
-__all__ = ["RunLock", "compare_trials", "plan_tasks", "run", "setting_label"]
+__all__ = ["RunInterrupted", "RunLock", "compare_trials", "plan_tasks", "run", "setting_label"]

@@ -103,18 +103,22 @@ def test_every_lazily_registered_operator_is_registered_by_its_module():
 
 
 def test_a_default_embedding_loads_neither_scipy_spatial_nor_scipy_special():
-    """They cost ~0.4 s of a command-line call and the default ``mean`` operator needs neither."""
+    """They cost ~0.4 s of a command-line call and the default ``mean`` operator needs neither; the
+    verification of an embedding (a detection) needs scipy.special alone."""
     import subprocess
     import sys
 
     script = (
         "import sys, meshmark\n"
         "mesh = meshmark.data.load('bunny-small')\n"
+        "meshmark.embed(mesh, key='k', scheme='spoa', verify=False)\n"
+        "print(sorted(m for m in ('scipy.spatial', 'scipy.special') if m in sys.modules))\n"
         "meshmark.embed(mesh, key='k', scheme='spoa')\n"
         "print(sorted(m for m in ('scipy.spatial', 'scipy.special') if m in sys.modules))\n"
     )
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
+    out = subprocess.run([sys.executable, "-W", "ignore", "-c", script], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.split("\n")[:2] == ["[]", "['scipy.special']"]
 
 
 def test_registered_and_built(small):
@@ -534,9 +538,9 @@ def test_refresh_flattens_against_the_marked_meshs_own_heat_operator(small_bunny
 
 
 @pytest.mark.parametrize("params, message", [
-    ({"refresh": -1}, "refresh must be an integer"),
-    ({"refresh": 1.5}, "refresh must be an integer"),
-    ({"refresh": True}, "refresh must be an integer"),
+    ({"refresh": -1}, r"refresh = -1 is out of range; valid: an integer in \[0, 10\]"),
+    ({"refresh": 1.5}, r"refresh = 1.5 is not a whole number; valid: an integer in \[0, 10\]"),
+    ({"refresh": True}, r"refresh = true is true/false, not an integer; valid: an integer in \[0, 10\]"),
     ({"refresh": 1, "embedding": "cut"}, "refresh applies only"),
 ])
 def test_refresh_is_checked(params, message):
@@ -648,9 +652,9 @@ def test_spoa_mesh_margin_aims_the_reference_keys_above_the_faithful_mean(fresh_
 
 @pytest.mark.parametrize(("params", "message"), [
     ({"snr_db": "spoa", "snr_margin_db": 0.3}, "applies only to snr_db='spoa-mesh'"),
-    ({"snr_db": "spoa-mesh", "snr_margin_db": -0.1}, r"number of dB in \[0, 10\] or 'auto'"),
-    ({"snr_db": "spoa-mesh", "snr_margin_db": "big"}, r"number of dB in \[0, 10\] or 'auto'"),
-    ({"snr_db": "spoa-mesh", "snr_margin_db": True}, r"number of dB in \[0, 10\] or 'auto'"),
+    ({"snr_db": "spoa-mesh", "snr_margin_db": -0.1}, r"valid: a number in \[0, 10\] \(dB\), or 'auto'"),
+    ({"snr_db": "spoa-mesh", "snr_margin_db": "big"}, r"snr_margin_db = 'big' is text, not a number"),
+    ({"snr_db": "spoa-mesh", "snr_margin_db": True}, r"snr_margin_db = true is true/false, not a number"),
 ])
 def test_spoa_mesh_margin_is_checked(params, message):
     with pytest.raises(ConfigError, match=message):

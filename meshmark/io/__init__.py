@@ -41,6 +41,6 @@ True
 """
 
 from .reader import SUPPORTED_READ, load
-from .write import SUPPORTED_WRITE, save
+from .write import SUPPORTED_WRITE, check_target, save
 
-__all__ = ["SUPPORTED_READ", "SUPPORTED_WRITE", "load", "save"]
+__all__ = ["SUPPORTED_READ", "SUPPORTED_WRITE", "check_target", "load", "save"]

@@ -82,26 +82,11 @@ def save(
     name = str(path)
     if not isinstance(mesh, Mesh):
         raise InvalidMeshError(f"{name}: save() needs a meshmark Mesh, got {type(mesh).__name__}")
-    if path.is_dir():
-        raise MeshFormatError(f"{name}: is a directory; give a file name to write the mesh to")
-    fmt, gzipped = _format_of(path, SUPPORTED_WRITE, name, "write")
-    parent = path.parent
-    if not parent.is_dir():
-        raise MeshFormatError(
-            f"{name}: the directory {str(parent)!r} does not exist; create it first"
-        )
-    if float32 and fmt != ".ply":
-        raise MeshFormatError(f"{name}: float32=True applies to PLY only")
+    fmt, gzipped = check_target(path, allow_lossy=allow_lossy, float32=float32)
     messages: list[str] = []
     vertices = mesh.vertices
     if fmt == ".stl" or float32:
         why = "STL" if fmt == ".stl" else "float32 PLY"
-        if not allow_lossy:
-            raise MeshFormatError(
-                f"{name}: {why} stores float32 coordinates and would lose the watermark "
-                "(relative changes ~1e-6); save as .ply (double), .off, .obj or .npz, or pass "
-                "allow_lossy=True"
-            )
         vertices = _as_float32(mesh.vertices, name)
         error = float(np.max(np.abs(vertices.astype(np.float64) - mesh.vertices)))
         scale = float(np.max(np.abs(mesh.vertices))) or 1.0
@@ -133,6 +118,45 @@ def save(
     except OSError as exc:
         raise MeshFormatError(f"{name}: cannot write the file ({exc.strerror or exc})") from None
     return messages
+
+
+def check_target(
+    path: str | os.PathLike, *, allow_lossy: bool = False, float32: bool = False
+) -> tuple[str, bool]:
+    """Check, before any work, that :func:`save` can write ``path`` with these options: its format
+    (and whether gzipped), or the one-line :class:`MeshFormatError` that :func:`save` would raise.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> check_target(os.path.join(tempfile.mkdtemp(), "m.ply.gz"))
+    ('.ply', True)
+    >>> try:
+    ...     check_target(os.path.join(tempfile.mkdtemp(), "m.stl"))
+    ... except MeshFormatError as exc:
+    ...     print(str(exc).split("or allow it: ")[-1])
+    allow_lossy=True (--allow-lossy on the command line)
+    """
+    path = Path(path)
+    name = str(path)
+    if path.is_dir():
+        raise MeshFormatError(f"{name}: is a directory; give a file name to write the mesh to")
+    fmt, gzipped = _format_of(path, SUPPORTED_WRITE, name, "write")
+    parent = path.parent
+    if not parent.is_dir():
+        raise MeshFormatError(
+            f"{name}: the directory {str(parent)!r} does not exist; create it first"
+        )
+    if float32 and fmt != ".ply":
+        raise MeshFormatError(f"{name}: float32=True applies to PLY only")
+    if (fmt == ".stl" or float32) and not allow_lossy:
+        why = "STL" if fmt == ".stl" else "float32 PLY"
+        raise MeshFormatError(
+            f"{name}: {why} stores float32 coordinates and would lose the watermark "
+            "(relative changes ~1e-6); save as .ply (double), .off, .obj or .npz, or allow it: "
+            "allow_lossy=True (--allow-lossy on the command line)"
+        )
+    return fmt, gzipped
 
 
 def _as_float32(vertices: np.ndarray, name: str) -> np.ndarray:
