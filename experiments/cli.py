@@ -498,7 +498,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _wrap(text: str, indent: str = "  ") -> str:
-    return textwrap.fill(text, width=100, initial_indent=indent, subsequent_indent=indent + "    ")
+    return textwrap.fill(text, width=100, initial_indent=indent, subsequent_indent=indent + "    ",
+                         break_on_hyphens=False, break_long_words=False)
 
 
 def _default_text(spec) -> str:

@@ -8,15 +8,13 @@ the project has never seen: a noisy ellipsoid made here.
 from __future__ import annotations
 
 import json
-import os
-import shlex
+import re
 import stat
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from as_typed import meshmark_cli, one_line_error
 
 import meshmark
 from meshmark import data
@@ -24,27 +22,8 @@ from meshmark.errors import EmbedVerificationError, KeyFileError
 from meshmark.keys import Key, key_fingerprint
 from meshmark.schemes import get_scheme
 
-MESHMARK = Path(sys.executable).with_name("meshmark")
 #: a plain key for the cases that need none of a key file's settings
 PLAIN = "p7Zq-Lm2x-9Rwe-Tk4b-Vc8n"
-
-
-def meshmark_cli(command: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
-    """Run ``command`` (a line as typed, starting with ``meshmark``) in ``cwd``."""
-    argv = shlex.split(command)
-    assert argv[0] == "meshmark"
-    environment = {k: v for k, v in os.environ.items() if not k.startswith("MESHMARK_")}
-    environment.update(env or {})
-    return subprocess.run([str(MESHMARK), *argv[1:]], cwd=cwd, env=environment, capture_output=True,
-                          text=True, timeout=300)
-
-
-def one_line_error(out: subprocess.CompletedProcess) -> str:
-    """The error line of a command that failed as bad input does: exit 2, one line on stderr."""
-    assert out.returncode == 2, (out.stdout, out.stderr)
-    assert out.stderr.startswith("meshmark: error: ") and out.stderr.count("\n") == 1, out.stderr
-    assert "Traceback" not in out.stderr and not out.stdout
-    return out.stderr.strip()
 
 
 def noisy_ellipsoid(path: Path, seed: int = 7) -> Path:
@@ -247,8 +226,6 @@ def test_a_lossy_output_is_verified_as_the_file_holds_it(work):
 # ---- detect: the verdict first ------------------------------------------------------------------------
 def test_detect_prints_a_one_line_verdict_first_and_orientation_internals_only_in_json(work, robust):
     out = meshmark_cli("meshmark detect marked.ply --key-file robust.key", work)
-    import re
-
     assert re.fullmatch(r"marked: z = \d+\.\d > 4\.75 \(p ≈ \de-\d+\)", out.stdout.splitlines()[0])
     assert "oriented" not in out.stdout and "axis" not in out.stdout and "-0." not in out.stdout
     full = json.loads(meshmark_cli("meshmark detect marked.ply --key-file robust.key --json", work).stdout)
