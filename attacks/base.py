@@ -17,7 +17,6 @@ the same seed gives identical arrays and nothing depends on global state.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import hashlib
 import inspect
@@ -35,7 +34,7 @@ from meshmark.frame import axis_angle_deg, canonical_frame
 from meshmark.keys import derive_seed
 from meshmark.mesh import Mesh
 from meshmark.metrics import centred_snr_db, snr_db
-from meshmark.params import Param, show, table, unknown_name
+from meshmark.params import Param, show, table, unknown_entry, unknown_name
 
 Level = float | int | str | None
 Facts = dict[str, Any]
@@ -346,10 +345,7 @@ def attack_info(name: str) -> AttackInfo:
     """Registry entry of ``name``; an unknown name raises :class:`ConfigError` suggesting the
     nearest one."""
     if not isinstance(name, str) or name not in _REGISTRY:
-        close = difflib.get_close_matches(str(name), attack_names(), n=1, cutoff=0.5)
-        hint = f" (did you mean {close[0]}?)" if close else ""
-        raise ConfigError(f"unknown attack {name!r}{hint}; choose one of {', '.join(attack_names())}; "
-                          "see meshmark attacks")
+        raise unknown_entry("attack", name, attack_names(), "meshmark attacks")
     return _REGISTRY[name]
 
 

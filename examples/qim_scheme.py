@@ -21,9 +21,9 @@ import math
 import numpy as np
 
 from meshmark import Mesh, Scheme
-from meshmark.errors import ConfigError
 from meshmark.frame import canonical_frame
 from meshmark.keys import key_streams
+from meshmark.params import Param
 from meshmark.schemes import register_scheme
 from meshmark.schemes.common import make_report
 
@@ -49,10 +49,16 @@ class QimScheme(Scheme):
 
     higher_is_marked = True
 
-    def __init__(self, step: float = 1e-4) -> None:
-        if not (isinstance(step, (int, float)) and 0 < step < 0.1):
-            raise ConfigError(f"qim: step must be a number in (0, 0.1), got {step!r}")
-        self._params = {"step": float(step)}
+    #: the parameters, checked by ``check_params`` and listed by ``meshmark schemes qim``
+    PARAMETERS = (
+        Param("step", "float", 1e-4, "grid step relative to the mean vertex norm", low=0, high=0.1,
+              open_low=True, open_high=True),
+    )
+    SURVIVES = "similarity transforms, reordering, noise well below the grid step"
+    COSTS = "a displacement of about a quarter of the grid step per vertex"
+
+    def __init__(self, **params) -> None:
+        self._params = self.check_params(params)
 
     #: bands of θ, each with its own dither
     BANDS = 180

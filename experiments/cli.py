@@ -39,6 +39,18 @@ KEY_FILE_HELP = (
 )
 
 
+KEYGEN_DESCRIPTION = (
+    "Write a new key file OUTPUT (JSON, mode 0600, never overwritten): a 256-bit secret from the secrets "
+    "module, the scheme and every parameter resolved to its value, the meshmark version and the key's "
+    "fingerprint."
+)
+EMBED_DESCRIPTION = (
+    "Watermark INPUT into OUTPUT (float64). The mark is detected in the mesh to be written, with the same "
+    "key and settings at the default p_fa, before anything is written: if it is not found, nothing is "
+    "written and the command exits 2."
+)
+
+
 class UsageError(MeshmarkError):
     """Bad command-line usage."""
 
@@ -578,29 +590,24 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"{what} parameter, repeatable (e.g. t_deg=1.4, operator_params.k=8, "
                        "thresholds=0.2,0.3); see below")
 
-    def scheme_args(p):
-        p.add_argument("--scheme", help="registered scheme (default: the key file's, else spoa); see below")
-        p.add_argument("--key", help=KEY_HELP)
-        p.add_argument("--key-file", help=KEY_FILE_HELP)
+    def settings_args(p, default: str):
+        p.add_argument("--scheme", help=f"registered scheme (default: {default}); see below")
         param_arg(p, "scheme")
         p.add_argument("--json", action="store_true", help="print one JSON object")
 
+    def scheme_args(p):
+        settings_args(p, "the key file's, else spoa")
+        p.add_argument("--key", help=KEY_HELP)
+        p.add_argument("--key-file", help=KEY_FILE_HELP)
+
     p = sub.add_parser("keygen", help="make a key file: a random secret with its scheme and parameters",
-                       description="Write a new key file OUTPUT (JSON, mode 0600, never overwritten): a "
-                       "256-bit secret from the secrets module, the scheme and every parameter resolved "
-                       "to its value, the meshmark version and the key's fingerprint.",
-                       epilog=schemes_epilog, formatter_class=raw)
+                       description=KEYGEN_DESCRIPTION, epilog=schemes_epilog, formatter_class=raw)
     p.add_argument("output")
-    p.add_argument("--scheme", help="registered scheme (default spoa); see below")
-    param_arg(p, "scheme")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    settings_args(p, "spoa")
     p.set_defaults(func=cmd_keygen)
 
-    p = sub.add_parser("embed", help="watermark a mesh",
-                       description="Watermark INPUT into OUTPUT (float64). The mark is detected in the mesh "
-                       "to be written, with the same key and settings at the default p_fa, before anything "
-                       "is written: if it is not found, nothing is written and the command exits 2.",
-                       epilog=schemes_epilog, formatter_class=raw)
+    p = sub.add_parser("embed", help="watermark a mesh", description=EMBED_DESCRIPTION, epilog=schemes_epilog,
+                       formatter_class=raw)
     p.add_argument("input")
     p.add_argument("output")
     scheme_args(p)

@@ -234,13 +234,12 @@ class Key:
 
         if not isinstance(fields, dict) or fields.get("meshmark_key") != KEY_FILE_VERSION:
             raise bad(f'it must be a JSON object with "meshmark_key": {KEY_FILE_VERSION}')
-        import difflib
+        from .params import did_you_mean
 
         for name in fields:
             if name not in _KEY_FILE_FIELDS:
-                close = difflib.get_close_matches(name, _KEY_FILE_FIELDS, n=1)
-                hint = f" (did you mean {close[0]}?)" if close else ""
-                raise bad(f"unknown field {name!r}{hint}; the fields are {', '.join(_KEY_FILE_FIELDS)}")
+                raise bad(f"unknown field {name!r}{did_you_mean(name, _KEY_FILE_FIELDS)}; the fields are "
+                          f"{', '.join(_KEY_FILE_FIELDS)}")
         plain = fields.get("scheme") is None and not fields.get("params")  # a key without settings
         for name, kind in (("secret", str), ("scheme", str), ("params", dict)):
             if plain and name != "secret":

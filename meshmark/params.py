@@ -83,9 +83,13 @@ SYNTAX = (
 class Param:
     """One parameter: its name, kind, default, meaning and valid values.
 
+    A scheme lists its parameters as a tuple of these (``Scheme.PARAMETERS``), an attack gives
+    them to :func:`attacks.register_attack`.
+
     Attributes
     ----------
     name : str
+        As ``--param NAME=VALUE``, a config and a Python call give it.
     kind : str
         One of :data:`KINDS`: ``int``, ``float``, ``bool``, ``str``, ``dict``, ``floats`` (a list
         of numbers), ``vector`` (three numbers, or one of ``choices``) or ``any``.
@@ -258,9 +262,7 @@ valid: one of vertex, area; see meshmark schemes spoa
         for choice in choices:
             if value.lower() == choice.lower():
                 return choice
-        close = difflib.get_close_matches(value.lower(), [c.lower() for c in choices], n=1, cutoff=0.6)
-        hint = f" (did you mean {choices[[c.lower() for c in choices].index(close[0])]}?)" if close else ""
-        raise self.fail(value, f"is not a valid choice{hint}", owner, see)
+        raise self.fail(value, f"is not a valid choice{did_you_mean(value, choices)}", owner, see)
 
     def _check_str(self, value: Any, owner: str, see: str) -> str:
         if not isinstance(value, str):
@@ -326,15 +328,31 @@ def type_text(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
+def did_you_mean(name: str, valid: Iterable[str], cutoff: float = 0.6) -> str:
+    """`` (did you mean X?)`` with the valid name nearest ``name`` (difflib), or ``""``.
+
+    Examples
+    --------
+    >>> did_you_mean("tdeg", ["t_deg", "b"]), did_you_mean("zzz", ["t_deg", "b"])
+    (' (did you mean t_deg?)', '')
+    """
+    close = difflib.get_close_matches(str(name), list(valid), n=1, cutoff=cutoff)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def unknown_entry(what: str, name: Any, valid: Sequence[str], see: str) -> ConfigError:
+    """The error for a name a registry does not hold (``unknown scheme 'x' (did you mean ...?)``)."""
+    return ConfigError(f"unknown {what} {name!r}{did_you_mean(name, valid, 0.5)}; choose one of "
+                       f"{', '.join(valid)}; see {see}")
+
+
 def unknown_name(name: str, value: Any, valid: Iterable[str], owner: str, see: str,
                  what: str = "parameter") -> ConfigError:
     """The error for a name that is not a parameter: the nearest valid one suggested (difflib)."""
     names = list(valid)
-    close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
-    hint = f" (did you mean {close[0]}?)" if close else ""
     listed = ", ".join(names) if names else "none"
-    return ConfigError(f"{owner}: unknown {what} {name} = {show(value)}{hint}; valid {what}s: {listed}; "
-                       f"see {see}")
+    return ConfigError(f"{owner}: unknown {what} {name} = {show(value)}{did_you_mean(name, names)}; valid "
+                       f"{what}s: {listed}; see {see}")
 
 
 def resolve(specs: Mapping[str, Param], given: Mapping[str, Any], owner: str, see: str) -> dict[str, Any]:
@@ -457,5 +475,5 @@ def parse_assignments(items: Sequence[str] | None, option: str = "--param") -> d
     return params
 
 
-__all__ = ["DEPENDS", "KINDS", "SYNTAX", "Param", "parse_assignments", "parse_value", "resolve", "show",
-           "table", "type_text", "unknown_name"]
+__all__ = ["DEPENDS", "KINDS", "SYNTAX", "Param", "did_you_mean", "parse_assignments", "parse_value",
+           "resolve", "show", "table", "type_text", "unknown_entry", "unknown_name"]

@@ -10,7 +10,6 @@ a z-score against that null.
 
 from __future__ import annotations
 
-import difflib
 import inspect
 import math
 from abc import ABC, abstractmethod
@@ -23,7 +22,7 @@ import numpy as np
 from ..errors import ConfigError, EmbedVerificationError
 from ..keys import KeyLike, canonical_key, reference_keys
 from ..mesh import Mesh
-from ..params import Param, resolve, table
+from ..params import Param, resolve, table, unknown_entry
 from ..registry import class_registrar
 
 #: default false-alarm rate of :meth:`Scheme.detect` (one-sided Gaussian tail of the null)
@@ -47,10 +46,7 @@ def scheme_names() -> list[str]:
 def scheme_class(name: str) -> type[Scheme]:
     """The class registered as ``name``; an unknown name suggests the nearest one."""
     if not isinstance(name, str) or name not in _SCHEMES:
-        close = difflib.get_close_matches(str(name), scheme_names(), n=1, cutoff=0.5)
-        hint = f" (did you mean {close[0]}?)" if close else ""
-        raise ConfigError(f"unknown scheme {name!r}{hint}; choose one of {', '.join(scheme_names())}; "
-                          "see meshmark schemes")
+        raise unknown_entry("scheme", name, scheme_names(), "meshmark schemes")
     return _SCHEMES[name]
 
 

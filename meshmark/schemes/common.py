@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import weakref
 
 import numpy as np
@@ -12,7 +11,7 @@ from ..frame import FRAME_KINDS, Frame, canonical_frame
 from ..mesh import Mesh
 from ..metrics import distortion
 from ..operators import build_operator, operator_choices, operator_parameters
-from ..params import Param, show
+from ..params import Param, did_you_mean, show
 from ..rows import norms
 from .base import EmbedReport
 
@@ -47,10 +46,8 @@ def checked_operator_params(owner: str, operator: str, given: dict) -> dict:
     for name, value in given.items():
         if name in accepted:
             continue
-        close = difflib.get_close_matches(name, list(accepted), n=1, cutoff=0.6)
-        if close:
-            hint = f" (did you mean operator_params.{close[0]}?)"
-        else:
+        hint = did_you_mean(f"operator_params.{name}", [f"operator_params.{k}" for k in accepted])
+        if not hint:
             others = [op for op in operator_choices() if name in operator_parameters(op)]
             hint = f" ({name} is a parameter of operator {', '.join(others)})" if others else ""
         listed = ", ".join(f"{k}={show(v)}" for k, v in accepted.items()) or "none"
