@@ -19,16 +19,21 @@ from meshmark.schemes import get_scheme, scheme_names
 from meshmark.schemes.base import scheme_class
 
 KEY = "p7Zq-Lm2x-9Rwe-Tk4b-Vc8n"
+#: what the command line knows: meshmark's own schemes and attacks (a test run in the same process may
+#: have registered more)
+SCHEMES = [name for name in scheme_names() if scheme_class(name).__module__.startswith("meshmark.")]
+ATTACKS = [name for name in attacks.attack_names()
+           if attacks.attack_info(name).function.__module__.startswith("attacks.")]
 
 
 # ---- help texts -----------------------------------------------------------------------------------
 def test_the_help_texts_list_every_scheme_parameter_and_attack(tmp_path):
     top = meshmark_cli("meshmark --help", tmp_path).stdout
-    assert all(name in top for name in scheme_names() + attacks.attack_names())
+    assert all(name in top for name in SCHEMES + ATTACKS)
     assert "keygen" in top and "schemes" in top and "attacks" in top
     for command in ("embed", "detect", "keygen", "schemes"):
         text = meshmark_cli(f"meshmark {command} --help", tmp_path).stdout
-        for name in scheme_names():
+        for name in SCHEMES:
             # the scheme, then every one of its parameters (the line may wrap, indented further)
             listed = re.split(r"\n  (?=\S)", text.split(f"\n  {name}: ", 1)[1])[0]
             for spec in scheme_class(name).parameter_specs().values():
@@ -37,7 +42,7 @@ def test_the_help_texts_list_every_scheme_parameter_and_attack(tmp_path):
         assert "operator_params.scale=0.02" in words and "comma-separated" in words  # the --param syntax
     for command in ("attack", "attacks"):
         text = meshmark_cli(f"meshmark {command} --help", tmp_path).stdout
-        for name in attacks.attack_names():
+        for name in ATTACKS:
             info = attacks.attack_info(name)
             listed = re.split(r"\n  (?=\S)", text.split(f"\n  {name}: level ", 1)[1])[0]
             assert all(f"{p}=" in " ".join(listed.split()) for p in info.params), (name, listed)
@@ -47,12 +52,12 @@ def test_schemes_lists_every_scheme_with_what_it_survives_and_what_it_costs(tmp_
     out = meshmark_cli("meshmark schemes", tmp_path)
     assert out.returncode == 0
     lines = out.stdout.splitlines()
-    for name in scheme_names():
+    for name in SCHEMES:
         (line,) = [line for line in lines if line.split()[0] == name]
         cls = scheme_class(name)
         assert f"survives {cls.SURVIVES}; costs {cls.COSTS}" in line and cls.SURVIVES and cls.COSTS
     rows = json.loads(meshmark_cli("meshmark schemes --json", tmp_path).stdout)["schemes"]
-    assert [r["name"] for r in rows] == scheme_names()
+    assert [r["name"] for r in rows] == SCHEMES
 
 
 @pytest.mark.parametrize("name", ["spoa", "poa", "spoa-robust", "cho-1", "cho-2"])
@@ -75,7 +80,7 @@ def test_schemes_name_gives_each_parameters_type_unit_valid_range_default_and_me
 
 def test_attacks_lists_every_attack_and_attacks_name_its_level_and_parameters(tmp_path):
     out = meshmark_cli("meshmark attacks", tmp_path)
-    for name in attacks.attack_names():
+    for name in ATTACKS:
         info = attacks.attack_info(name)
         (line,) = [line for line in out.stdout.splitlines() if line.split()[0] == name]
         assert info.summary in line and info.valid_levels_text() in line
@@ -84,7 +89,7 @@ def test_attacks_lists_every_attack_and_attacks_name_its_level_and_parameters(tm
     assert "level: numbers 0..0.9 (share of vertices removed); default levels 0.1, 0.2, 0.3, 0.4, 0.5" in text
     assert "  backend: text, one of fast-simplification | pymeshlab; default 'fast-simplification'" in text
     assert "  tolerance: float in (0, 0.5]; default 0.01" in text
-    for name in attacks.attack_names():
+    for name in ATTACKS:
         payload = json.loads(meshmark_cli(f"meshmark attacks {name} --json", tmp_path).stdout)
         assert [p["name"] for p in payload["parameters"]] == list(attacks.attack_info(name).params)
         assert all(p["meaning"] and "(see the attack" not in p["meaning"] for p in payload["parameters"])

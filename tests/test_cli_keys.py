@@ -57,6 +57,51 @@ def robust(work) -> Path:
     return work / "robust.key"
 
 
+# ---- the issue's cases ----------------------------------------------------------------------------
+WHY = [
+    # a mesh marked with spoa-robust, checked with the default scheme
+    ("meshmark detect marked.ply --key-file robust.key --scheme spoa",
+     "--scheme spoa disagrees with the key file robust.key, which records scheme = spoa-robust",
+     "leave it out"),
+    # marked with t_deg=0.7, checked with the defaults
+    ("meshmark detect bunny.off --key-file t07.key --param t_deg=1.4",
+     "--param t_deg=1.4 disagrees with the key file t07.key, which records t_deg = 0.7", "leave it out"),
+    # an embedding that embeds nothing
+    (f"meshmark embed bunny.off out.ply --key {PLAIN} --param b=100",
+     "out.ply was not written: nothing was embedded: b = 100 leaves no vertex in the tails",
+     "use a smaller b"),
+    # parameter errors
+    (f"meshmark embed bunny.off out.ply --key {PLAIN} --param t_deg=abc",
+     "spoa: t_deg = 'abc' is text, not a number",
+     "valid: a number in (0, 90) (degrees); see meshmark schemes spoa"),
+    (f"meshmark embed bunny.off out.ply --key {PLAIN} --param tdeg=1.4",
+     "spoa: unknown parameter tdeg = 1.4", "(did you mean t_deg?); valid parameters: t_deg, b, eps_deg"),
+    (f"meshmark embed bunny.off out.ply --key {PLAIN} --param 'operator_params={{scale: 0.002}}'",
+     "braces and brackets are not read here", "nested value with a dot (e.g. operator_params.scale=0.02)"),
+    (f"meshmark embed bunny.off out.ply --key {PLAIN} --param operator=heat "
+     "--param 'operator_params={scale:0.002}'",
+     "braces and brackets are not read here", "nested value with a dot (e.g. operator_params.scale=0.02)"),
+    # the STL refusal names the option that allows it
+    (f"meshmark embed bunny.off out.stl --key {PLAIN}", "STL stores float32 coordinates", "--allow-lossy"),
+    ("meshmark attack bunny.off out.stl --attack noise:60", "STL stores float32 coordinates",
+     "--allow-lossy"),
+    # a conflicting --level
+    ("meshmark attack bunny.off out.ply --attack simplify:0.3 --level 0.5",
+     "--attack simplify:0.3 gives level 0.3 and --level gives 0.5", "give the level once"),
+]
+
+
+@pytest.mark.parametrize(("command", "problem", "fix"), WHY)
+def test_every_case_of_the_issue_exits_2_with_one_line_naming_the_problem_and_the_fix_writing_nothing(
+        work, robust, command, problem, fix):
+    if not (work / "t07.key").exists():
+        assert meshmark_cli("meshmark keygen t07.key --scheme spoa --param t_deg=0.7", work).returncode == 0
+    before = sorted(p.name for p in work.iterdir())
+    error = one_line_error(meshmark_cli(command, work))
+    assert problem in error and fix in error, error
+    assert sorted(p.name for p in work.iterdir()) == before
+
+
 # ---- keygen ---------------------------------------------------------------------------------------
 def test_keygen_writes_a_documented_key_file_of_mode_0600_that_holds_every_parameter(tmp_path):
     out = meshmark_cli("meshmark keygen my.key --scheme spoa-robust --param t_deg=0.6 --json", tmp_path)

@@ -57,6 +57,7 @@ def test_readme_shell_block_runs_verbatim(index, tmp_path):
     out = subprocess.run(["bash", "-euo", "pipefail", "-c", code], cwd=_scratch(tmp_path), env=env,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, f"README block {index}:\n{code}\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}"
+    assert "the watermark key is" not in out.stdout + out.stderr  # the README's keys are strong
 
 
 def test_readme_python_block_runs_verbatim(tmp_path):
@@ -68,7 +69,7 @@ def test_readme_python_block_runs_verbatim(tmp_path):
     out = subprocess.run([sys.executable, "-c", setup + code], cwd=tmp_path, capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert (tmp_path / "model-marked.ply").is_file()
+    assert (tmp_path / "model-marked.ply").is_file() and "the watermark key is" not in out.stderr
 
 
 def test_readme_config_is_valid(tmp_path):
