@@ -175,7 +175,8 @@ def main() -> None:
                   f"detect {eq14[6] / eq11[6]:.1f}x")
     embed_cli, detect_cli = command_line_times(meshmark.data.path("bunny"), min(args.repeat, 5))
     print(f"command line on the Bunny (a new process each, imports included): meshmark embed "
-          f"{embed_cli:.2f} s, meshmark detect {detect_cli:.2f} s")
+          f"{embed_cli:.2f} s (its own verification, a detection, included), meshmark detect "
+          f"{detect_cli:.2f} s")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB (medians of {args.repeat} runs; "
           "'detect' = prepare + one key's D_w, 'calibrated' = z-score against reference keys; "

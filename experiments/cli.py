@@ -722,6 +722,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"meshmark: error: {missing_extra(exc.name or 'a package', f'meshmark {args.command}')}",
               file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of the output (e.g. head) has gone: nothing more to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except OSError as exc:
         where = exc.filename or "meshmark"
         print(f"meshmark: error: {where}: {exc.strerror or exc}", file=sys.stderr)

@@ -175,7 +175,7 @@ class POA(Scheme):
         MIN_EIGENGAP,
     )
     SURVIVES = "similarity transforms, reordering, lossless files"
-    COSTS = "the least distortion of the schemes (SNR above 70 dB on the Dino, README)"
+    COSTS = "little distortion: SNR 73-76 dB on the Dino (README, Which scheme)"
     STRONGER = "more marks (n_marks) or a larger power make it stronger"
 
     def __init__(self, **params: Any) -> None:
