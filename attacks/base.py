@@ -24,7 +24,7 @@ import math
 import numbers
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -34,7 +34,7 @@ from meshmark.frame import axis_angle_deg, canonical_frame
 from meshmark.keys import derive_seed
 from meshmark.mesh import Mesh
 from meshmark.metrics import centred_snr_db, snr_db
-from meshmark.params import Param, show, table, unknown_entry, unknown_name
+from meshmark.params import Param, show, table, unknown_entry, unknown_name, with_defaults
 
 Level = float | int | str | None
 Facts = dict[str, Any]
@@ -196,8 +196,8 @@ def register_attack(
     The implementation has the public signature ``(mesh, level, *, seed=0, **params)``
     but returns ``(vertices, faces, extra_facts)``; the decorator turns it into the
     public attack returning ``(Mesh, facts)`` after validating the level and the parameters.
-    ``params`` describes the keyword parameters (:func:`param`: kind, valid values, meaning; the
-    default is the signature's); a parameter it leaves out takes any value.
+    ``params`` describes the keyword parameters (:func:`meshmark.params.param`: kind, valid
+    values, meaning; the default is the signature's); a parameter it leaves out takes any value.
     ``extra_facts`` must contain ``reached`` and ``reached_unit``; it may contain
     ``vertex_order_kept`` (bool) to override ``keeps_vertex_order`` for one call.
 
@@ -225,15 +225,7 @@ def register_attack(
             for p in signature.parameters.values()
             if p.kind is inspect.Parameter.KEYWORD_ONLY and p.name != "seed"
         }
-        described = {spec.name: spec for spec in params}
-        if set(described) - set(defaults):
-            extra = sorted(set(described) - set(defaults))
-            raise ValueError(f"attack {name!r}: no keyword parameter {extra}")
-        specs = {
-            key: replace(described.get(key) or Param(key, "any", None, "(see the attack's documentation)"),
-                         default=default)
-            for key, default in defaults.items()
-        }
+        specs = with_defaults(defaults, params, f"attack {name!r}")
 
         @functools.wraps(implementation)
         def attack(mesh: Mesh, level: Level = None, *, seed: int = 0, **kwargs: Any):
@@ -349,15 +341,7 @@ def attack_info(name: str) -> AttackInfo:
     return _REGISTRY[name]
 
 
-def param(name: str, kind: str, meaning: str, **valid: Any) -> Param:
-    """An attack parameter for :func:`register_attack` (its default is read from the signature).
 
-    Examples
-    --------
-    >>> param("lam", "float", "step λ", low=0, high=1, open_low=True).valid_text()
-    'a number in (0, 1]'
-    """
-    return Param(name, kind, None, meaning, **valid)
 
 
 def attack_names() -> list[str]:

@@ -17,13 +17,13 @@ import numpy as np
 
 from meshmark.errors import ConfigError, require
 from meshmark.mesh import Mesh
+from meshmark.params import param
 
 from ._pymeshlab import run_filter
 from .base import (
     AttackFailedError,
     RawResult,
     drop_unreferenced,
-    param,
     register_attack,
     require_faces,
 )

@@ -7,12 +7,12 @@ from typing import Any
 import numpy as np
 
 from meshmark.mesh import Mesh
+from meshmark.params import param
 
 from .base import (
     RawResult,
     checksum,
     mean_centroid_distance,
-    param,
     register_attack,
     vector3,
 )

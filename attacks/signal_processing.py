@@ -12,11 +12,11 @@ import scipy.sparse as sp
 from meshmark.errors import ConfigError
 from meshmark.mesh import Mesh
 from meshmark.metrics import bbox_diagonal, snr_db
+from meshmark.params import param
 
 from .base import (
     RawResult,
     mean_centroid_distance,
-    param,
     register_attack,
     require_faces,
 )

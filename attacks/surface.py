@@ -6,12 +6,12 @@ import numpy as np
 
 from meshmark.mesh import Mesh
 from meshmark.metrics import bbox_diagonal
+from meshmark.params import param
 
 from ._pymeshlab import run_filter
 from .base import (
     RawResult,
     drop_unreferenced,
-    param,
     register_attack,
     require_faces,
 )

@@ -41,7 +41,7 @@ import math
 import numbers
 import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -355,6 +355,30 @@ def unknown_name(name: str, value: Any, valid: Iterable[str], owner: str, see: s
                        f"{what}s: {listed}; see {see}")
 
 
+def param(name: str, kind: str, meaning: str, **valid: Any) -> Param:
+    """A :class:`Param` whose default :func:`with_defaults` reads from a signature (attacks' and
+    operators' parameters keep their defaults in their signatures).
+
+    Examples
+    --------
+    >>> param("lam", "float", "step λ", low=0, high=1, open_low=True).valid_text()
+    'a number in (0, 1]'
+    """
+    return Param(name, kind, None, meaning, **valid)
+
+
+def with_defaults(defaults: Mapping[str, Any], described: Iterable[Param], owner: str) -> dict[str, Param]:
+    """One :class:`Param` per parameter of ``defaults`` (name -> default, from a signature): the
+    described ones with their default set, the others of kind ``any``."""
+    given = {spec.name: spec for spec in described}
+    extra = sorted(set(given) - set(defaults))
+    if extra:
+        raise ValueError(f"{owner}: no keyword parameter {extra}")
+    blank = "(see the documentation)"
+    return {name: replace(given.get(name) or Param(name, "any", None, blank), default=default)
+            for name, default in defaults.items()}
+
+
 def resolve(specs: Mapping[str, Param], given: Mapping[str, Any], owner: str, see: str) -> dict[str, Any]:
     """Every parameter of ``specs``: the given ones checked (:meth:`Param.check`), the others at
     their defaults (a parameter whose default is :data:`DEPENDS` is left out unless given).
@@ -475,5 +499,5 @@ def parse_assignments(items: Sequence[str] | None, option: str = "--param") -> d
     return params
 
 
-__all__ = ["DEPENDS", "KINDS", "SYNTAX", "Param", "did_you_mean", "parse_assignments", "parse_value",
-           "resolve", "show", "table", "type_text", "unknown_entry", "unknown_name"]
+__all__ = ["DEPENDS", "KINDS", "SYNTAX", "Param", "did_you_mean", "param", "parse_assignments", "parse_value",
+           "resolve", "show", "table", "type_text", "unknown_entry", "unknown_name", "with_defaults"]

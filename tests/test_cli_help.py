@@ -73,7 +73,7 @@ def test_schemes_name_gives_each_parameters_type_unit_valid_range_default_and_me
         assert row["valid"].startswith("any") or row["valid"].split(" | ")[0] in lines[head]
         assert lines[head + 1].strip() == row["meaning"] and row["meaning"]
     if "operator" in scheme_class(name).parameter_specs():
-        assert "  knn        k=8" in out.stdout  # the operators' own parameters
+        assert "  knn:\n    k: int ≥ 1; default 8\n" in out.stdout  # the operators' own parameters
     payload = json.loads(meshmark_cli(f"meshmark schemes {name} --json", tmp_path).stdout)
     assert [p["name"] for p in payload["parameters"]] == list(scheme_class(name).parameter_specs())
 
@@ -134,6 +134,8 @@ CASES = [
      "operator=heat --param operator_params.scle=0.01",
      "operator heat has no parameter scle (operator_params.scle = 0.01) (did you mean "
      "operator_params.scale?); its parameters: scale=0.015; see meshmark schemes spoa"),
+    ("spoa", {"operator": "knn", "operator_params": {"k": 0}}, "operator=knn --param operator_params.k=0",
+     "operator_params.k = 0 is out of range; valid: an integer ≥ 1; see meshmark schemes spoa"),
     ("spoa", {"operator_params": {"scale": 0.002}}, "operator_params.scale=0.002",
      "operator mean has no parameter scale (operator_params.scale = 0.002) (scale is a parameter of operator "
      "heat); its parameters: none; see meshmark schemes spoa"),

@@ -34,6 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ConfigError
+from ..params import Param, with_defaults
 from ..registry import class_registrar
 from ..rows import norms
 
@@ -69,14 +70,14 @@ def operator_choices() -> list[str]:
     return sorted(set(_OPERATORS) | set(_BUILTIN_MODULES))
 
 
-def operator_parameters(name: str) -> dict[str, object]:
-    """An operator's own parameters (what ``operator_params`` may give) and their defaults, read
-    from its constructor; ``{}`` for an unknown name.
+def operator_parameters(name: str) -> dict[str, Param]:
+    """An operator's own parameters (what ``operator_params`` may give), each a
+    :class:`~meshmark.params.Param` with the constructor's default; ``{}`` for an unknown name.
 
     Examples
     --------
-    >>> operator_parameters("knn"), operator_parameters("mean")
-    ({'k': 8}, {})
+    >>> operator_parameters("knn")["k"].default, operator_parameters("mean")
+    (8, {})
     """
     if name not in _OPERATORS and name in _BUILTIN_MODULES:
         _load_builtin(_BUILTIN_MODULES[name])
@@ -84,8 +85,9 @@ def operator_parameters(name: str) -> dict[str, object]:
     if cls is None:
         return {}
     skip = {"self", "vertices", "faces"}
-    return {p.name: p.default for p in inspect.signature(cls.__init__).parameters.values()
-            if p.name not in skip and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    defaults = {p.name: p.default for p in inspect.signature(cls.__init__).parameters.values()
+                if p.name not in skip and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    return with_defaults(defaults, cls.PARAMETERS, f"operator {name!r}")
 
 
 def _load_builtin(module: str) -> None:
@@ -126,6 +128,9 @@ class NeighbourhoodOperator(ABC):
     """
 
     name: str = "base"
+    #: the operator's own parameters (``operator_params``): kind, valid values and meaning of each
+    #: (:func:`meshmark.params.param`; the defaults are the constructor's)
+    PARAMETERS: tuple = ()
     support: sp.csr_matrix
     valid: np.ndarray
     #: for operators linear in ``r`` (``H = W @ r``): ``W.T`` as CSR, so that a change of

@@ -16,6 +16,7 @@ import scipy.sparse as sp
 from .. import compiled
 from ..errors import ConfigError
 from ..geometry import ring_adjacency
+from ..params import param
 from ..rows import norms
 from .base import LinearisedOperator, NeighbourhoodOperator, register_operator
 from .bezier_fit import mesh_axes, patch_rows
@@ -106,6 +107,17 @@ class BezierOperator(NeighbourhoodOperator):
     grid = 4  # 4×4 control points (Fig. 2)
     min_neighbours = 16
     linearises = True
+    PARAMETERS = (
+        param("depth", "int", "connectivity depth of the neighbours the patch is fitted to (3 in the paper)",
+              low=1),
+        param("fit", "str", "least-squares: the patch fitted to the neighbours; control-points: the paper's "
+              "literal construction", choices=BEZIER_FITS),
+        param("ridge", "float", "least-squares: weight of the ridge on the cubic terms (0: none)", low=0,
+              high=1000),
+        param("max_iterations", "int", "control-points: Newton iterations per start", low=1),
+        param("tolerance", "float", "control-points: convergence, relative to the control points' RMS "
+              "distance from the ray", low=0, high=1, open_low=True, open_high=True),
+    )
 
     def __init__(
         self,

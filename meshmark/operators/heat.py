@@ -30,6 +30,7 @@ from scipy.sparse.linalg import splu
 
 from ..errors import ConfigError, InsufficientVerticesError
 from ..geometry import cotangent_laplacian, vertex_adjacency, vertex_areas
+from ..params import param
 from .base import NeighbourhoodOperator, _radii, register_operator
 
 
@@ -55,6 +56,8 @@ class HeatOperator(NeighbourhoodOperator):
 
     uses_points = False
     local = False  # every vertex's H reads every r, its own included
+    PARAMETERS = (param("scale", "float", "smoothing length as a share of √(surface area)", low=0, high=1,
+                        open_low=True),)
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, scale: float = 0.015) -> None:
         if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not 0 < scale <= 1:

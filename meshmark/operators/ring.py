@@ -20,6 +20,7 @@ import scipy.sparse as sp
 from .. import compiled
 from ..errors import ConfigError
 from ..geometry import degrees, unique_edges, vertex_adjacency
+from ..params import param
 from .base import NeighbourhoodOperator, _radii, register_operator
 
 
@@ -134,6 +135,9 @@ class KnnOperator(NeighbourhoodOperator):
 
     Neighbours are found once, when the operator is built for a mesh (Sec. 2.6).
     """
+
+    PARAMETERS = (param("k", "int", "how many of the nearest vertices (in space) have their r averaged",
+                        low=1),)
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, k: int = 8) -> None:
         from scipy.spatial import cKDTree

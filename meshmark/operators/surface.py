@@ -40,6 +40,7 @@ import scipy.sparse as sp
 
 from ..errors import ConfigError
 from ..geometry import degrees, ring_adjacency, vertex_adjacency
+from ..params import param
 from .base import NeighbourhoodOperator, register_operator
 from .ring import MeanOperator
 
@@ -304,6 +305,27 @@ class QuadricOperator(_FittedOperator):
     >>> bool(np.isfinite(h[H.valid]).all()), H.describe()["form"]
     (True, 'implicit')
     """
+
+    PARAMETERS = (
+        param("depth", "int", "connectivity depth of the neighbourhood (2: ring-2, the vertex excluded)",
+              low=1),
+        param("form", "str", "implicit: eq 15's ten coefficients; height: a height field over the tangent "
+              "plane", choices=("implicit", "height")),
+        param("fit", "str", "form=implicit: how the least-squares problem is normalised",
+              choices=("gradient", "taubin", "algebraic")),
+        param("full_fit_ratio", "float", "fit=gradient: keep the z terms where they cut the residual by this "
+              "factor", low=0),
+        param("root", "str", "which intersection: the one nearest the vertex's r, or nearest the "
+              "neighbourhood's centre", choices=("vertex", "centre")),
+        param("min_neighbours", "int", "fewer neighbours fall back to eq 11 (default 9 for implicit, 6 for "
+              "height)", low=6, also=(None,)),
+        param("max_offset", "float", "an intersection farther than this many mean neighbour distances "
+              "falls back to eq 11", low=0, open_low=True),
+        param("min_incidence", "float", "fall back where the ray meets the surface at |cos| below this",
+              low=0, high=1, open_high=True),
+        param("eigen_gap", "float", "fit=taubin or algebraic: fall back unless λ1 ≤ eigen_gap·λ2", low=0,
+              high=1, open_low=True),
+    )
 
     def __init__(
         self,

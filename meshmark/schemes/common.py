@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import weakref
+from dataclasses import replace
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from ..frame import FRAME_KINDS, Frame, canonical_frame
 from ..mesh import Mesh
 from ..metrics import distortion
 from ..operators import build_operator, operator_choices, operator_parameters
-from ..params import Param, did_you_mean, show
+from ..params import Param, did_you_mean, show, table
 from ..rows import norms
 from .base import EmbedReport
 
@@ -39,31 +40,38 @@ MIN_EIGENGAP = Param(
 
 
 def checked_operator_params(owner: str, operator: str, given: dict) -> dict:
-    """``operator_params`` checked by name against the operator's constructor (values are
-    checked when the operator is built on a mesh); an unknown name suggests the nearest one, or
-    names the operators that have it."""
+    """``operator_params`` checked against the operator's parameters (:func:`operator_parameters`:
+    names and values; what depends on the mesh is checked when the operator is built on it); an
+    unknown name suggests the nearest one, or names the operators that have it."""
     accepted = operator_parameters(operator)
+    checked = {}
     for name, value in given.items():
         if name in accepted:
+            spec = replace(accepted[name], name=f"operator_params.{name}")
+            normal = spec.check(value, owner, f"meshmark schemes {owner}")
+            # a choice in its own case; a number as given (the parameters name the task ids of a sweep)
+            checked[name] = normal if isinstance(normal, str) else value
             continue
         hint = did_you_mean(f"operator_params.{name}", [f"operator_params.{k}" for k in accepted])
         if not hint:
             others = [op for op in operator_choices() if name in operator_parameters(op)]
             hint = f" ({name} is a parameter of operator {', '.join(others)})" if others else ""
-        listed = ", ".join(f"{k}={show(v)}" for k, v in accepted.items()) or "none"
+        listed = ", ".join(f"{k}={show(v.default)}" for k, v in accepted.items()) or "none"
         raise ConfigError(
             f"{owner}: operator {operator} has no parameter {name} (operator_params.{name} = {show(value)})"
             f"{hint}; its parameters: {listed}; see meshmark schemes {owner}"
         )
-    return dict(given)
+    return checked
 
 
 def operator_notes() -> list[str]:
-    """Lines for ``meshmark schemes NAME``: every operator and its own parameters with defaults."""
+    """Lines for ``meshmark schemes NAME``: every operator and its own parameters."""
     lines = ["", "operators (operator=NAME) and their own parameters (operator_params.NAME=VALUE):"]
     for name in operator_choices():
         own = operator_parameters(name)
-        lines.append(f"  {name:<10} " + (" ".join(f"{k}={show(v)}" for k, v in own.items()) or "(none)"))
+        lines.append(f"  {name}:" + ("" if own else " (none)"))
+        if own:
+            lines.append(table(own.values(), indent="    "))
     return lines
 
 
