@@ -209,9 +209,13 @@ class Key:
         """
         path = Path(path)
         try:
+            if path.exists() and not path.is_file():  # a FIFO or a device would block or never end
+                raise KeyFileError(f"{path}: not a regular file; give the key file itself")
             if path.stat().st_size > MAX_KEY_FILE_BYTES:
                 raise KeyFileError(f"{path}: larger than {MAX_KEY_FILE_BYTES} bytes; not a key file")
             text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise KeyFileError(f"{path}: no such key file; make one with meshmark keygen {path}") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise KeyFileError(f"{path}: cannot read the key file ({exc.__class__.__name__})") from None
         stripped = text.strip()

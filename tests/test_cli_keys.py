@@ -8,6 +8,7 @@ the project has never seen: a noisy ellipsoid made here.
 from __future__ import annotations
 
 import json
+import os
 import re
 import stat
 from pathlib import Path
@@ -225,6 +226,15 @@ def test_a_bad_key_file_is_a_one_line_error_naming_it(tmp_path, content, problem
     assert "bad.key" in error and problem in error
     with pytest.raises(KeyFileError, match="bad.key"):
         Key.load(tmp_path / "bad.key")
+
+
+def test_a_missing_key_file_or_one_that_is_not_a_regular_file_is_refused(tmp_path):
+    error = one_line_error(meshmark_cli("meshmark detect bunny-small --key-file absent.key", tmp_path))
+    assert "absent.key: no such key file; make one with meshmark keygen absent.key" in error
+    os.mkfifo(tmp_path / "pipe.key")  # reading it would block for ever
+    out = meshmark_cli("meshmark detect bunny-small --key-file pipe.key", tmp_path, timeout=60)
+    error = one_line_error(out)
+    assert "pipe.key: not a regular file" in error
 
 
 # ---- the embedding verifies itself --------------------------------------------------------------------
