@@ -100,7 +100,14 @@ class AttackInfo:
         return f"meshmark attacks {self.name}"
 
     def describe(self) -> str:
-        """What ``meshmark attacks NAME`` prints: the attack, its level and its parameters."""
+        """What ``meshmark attacks NAME`` prints: the attack, its level and its parameters.
+
+        Examples
+        --------
+        >>> import attacks
+        >>> print(attacks.attack_info("smooth").describe().splitlines()[1])
+          level: integers 0..1000 (iterations); default levels 5, 10, 30, 50 (a config's, when it gives none)
+        """
         levels = ", ".join(show(level) if isinstance(level, str) else f"{level:g}" for level in self.levels)
         lines = [
             f"{self.name}: {self.summary}",

@@ -310,7 +310,13 @@ def show(value: Any) -> str:
 
 
 def type_text(value: Any) -> str:
-    """What a given value is, in words (``text``, ``a number``, ``a list``)."""
+    """What a given value is, in words (``text``, ``a number``, ``a list``).
+
+    Examples
+    --------
+    >>> type_text("abc"), type_text(3), type_text(0.5), type_text([1]), type_text(True)
+    ('text', 'an integer', 'a number', 'a list', 'true/false')
+    """
     if value is None:
         return "none"
     if isinstance(value, (bool, np.bool_)):
@@ -341,7 +347,13 @@ def did_you_mean(name: str, valid: Iterable[str], cutoff: float = 0.6) -> str:
 
 
 def unknown_entry(what: str, name: Any, valid: Sequence[str], see: str) -> ConfigError:
-    """The error for a name a registry does not hold (``unknown scheme 'x' (did you mean ...?)``)."""
+    """The error for a name a registry does not hold.
+
+    Examples
+    --------
+    >>> print(unknown_entry("scheme", "sopa", ["poa", "spoa"], "meshmark schemes"))
+    unknown scheme 'sopa' (did you mean spoa?); choose one of poa, spoa; see meshmark schemes
+    """
     return ConfigError(f"unknown {what} {name!r}{did_you_mean(name, valid, 0.5)}; choose one of "
                        f"{', '.join(valid)}; see {see}")
 
@@ -369,7 +381,14 @@ def param(name: str, kind: str, meaning: str, **valid: Any) -> Param:
 
 def with_defaults(defaults: Mapping[str, Any], described: Iterable[Param], owner: str) -> dict[str, Param]:
     """One :class:`Param` per parameter of ``defaults`` (name -> default, from a signature): the
-    described ones with their default set, the others of kind ``any``."""
+    described ones with their default set, the others of kind ``any``.
+
+    Examples
+    --------
+    >>> specs = with_defaults({"k": 8, "seed": 0}, [param("k", "int", "neighbours", low=1)], "knn")
+    >>> specs["k"].default, specs["seed"].kind
+    (8, 'any')
+    """
     given = {spec.name: spec for spec in described}
     extra = sorted(set(given) - set(defaults))
     if extra:
@@ -472,6 +491,17 @@ def parse_assignments(items: Sequence[str] | None, option: str = "--param") -> d
     ConfigError
         An item that is not ``NAME=VALUE``, a value in braces or brackets, a name given twice, or
         an empty list item, with the syntax in the message.
+
+    Examples
+    --------
+    >>> parse_assignments(["operator=knn", "operator_params.k=6"])
+    {'operator': 'knn', 'operator_params': {'k': 6}}
+    >>> parse_assignments(["operator_params={k: 6}"])
+    Traceback (most recent call last):
+    ...
+    meshmark.errors.ConfigError: --param 'operator_params={k: 6}': braces and brackets are not read here; \
+write --param NAME=VALUE with VALUE a number, true, false, none or text, a list as comma-separated values \
+(e.g. thresholds=0.2,0.3) and a nested value with a dot (e.g. operator_params.scale=0.02), one --param each
     """
     params: dict[str, Any] = {}
     for item in items or []:
