@@ -175,6 +175,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
     from meshmark.errors import EmbedVerificationError
     from meshmark.io import check_target
     from meshmark.keys import canonical_key, key_fingerprint, weak_key_warning
+    from meshmark.schemes import DEFAULT_P_FA
 
     _check_output(args.input, args.output)
     key = _read_key(args)
@@ -205,7 +206,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
     lines = [
         f"wrote {args.output} ({marked.n_vertices} vertices, {marked.n_faces} faces, {stored})",
         f"verified: {_verdict_text(report.score, report.threshold, True)}, detected with the same key and "
-        "settings at the default p_fa 1e-06",
+        f"settings at the default p_fa {DEFAULT_P_FA:g}",
         f"{_key_text(key)}, scheme {report.scheme}",
         f"SNR {report.snr_db:.2f} dB (eq 30)  centred SNR {report.centred_snr_db:.2f} dB",
         f"displacement rms {report.rms_displacement:.3g}  max {report.max_displacement:.3g} "
