@@ -629,9 +629,10 @@ def build_parser() -> argparse.ArgumentParser:
         param_arg(p, "scheme")
         p.add_argument("--json", action="store_true", help="print one JSON object")
 
-    def output_args(p):
+    def output_args(p, verified: bool = False):
+        checked = "; the mark is verified in the mesh as that file holds it" if verified else ""
         p.add_argument("--allow-lossy", action="store_true", help="allow an output format that stores "
-                       "float32 positions (STL, glTF/GLB), which may lose the watermark")
+                       f"float32 positions (STL, glTF/GLB), which may lose the watermark{checked}")
 
     def scheme_args(p):
         settings_args(p, "the key file's, else spoa")
@@ -650,10 +651,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("output")
     p.add_argument("--keep-normals", action="store_true",
                    help="write the input's normals as read (default: turned with the surface where it moved)")
-    output_args(p)
+    output_args(p, verified=True)
     scheme_args(p)
-    p.add_argument("--allow-lossy", action="store_true", help="allow a format that stores float32 "
-                   "coordinates (STL); the mark is verified in the mesh as that file holds it")
     limit_args(p)
     p.set_defaults(func=cmd_embed)
 
@@ -684,8 +683,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--level", help="level of a single --attack given without one")
     p.add_argument("--seed", type=int, default=0)
     param_arg(p, "attack")
-    p.add_argument("--allow-lossy", action="store_true", help="allow a format that stores float32 "
-                   "coordinates (STL)")
     p.add_argument("--json", action="store_true")
     output_args(p)
     limit_args(p)

@@ -116,7 +116,7 @@ def test_an_obj_asset_passes_through_embed_with_only_positions_changed(textured_
     assert _differing(before, after) == {"v"}  # every vt, vn, mtllib, usemtl, o, g, s, f and comment as given
     assert sum(x != y for x, y in zip(before, after, strict=True)) > 100
     status, out, _ = _cli(capsys, "detect", str(kept_normals), "--key", KEY)
-    assert status == 0 and "watermark DETECTED" in out
+    assert status == 0 and out.startswith("marked: ")
 
 
 def test_an_obj_asset_normals_are_turned_with_the_surface_by_default(textured_obj, tmp_path, capsys):
@@ -211,7 +211,7 @@ def test_a_ply_scan_passes_through_embed_property_by_property(coloured_ply, tmp_
         assert moved.sum() > 100
         assert np.allclose(turned[moved], expected[moved], atol=2e-6)
     status, text, _ = _cli(capsys, "detect", str(out), "--key", KEY)
-    assert status == 0 and "watermark DETECTED" in text
+    assert status == 0 and text.startswith("marked: ")
 
 
 def test_an_ascii_ply_with_float_positions_is_widened_to_double_and_keeps_its_tokens(tmp_path):
