@@ -359,12 +359,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     from scipy.sparse.csgraph import connected_components
 
     from meshmark.frame import canonical_frame
-    from meshmark.geometry import vertex_adjacency
+    from meshmark.geometry import edge_face_counts, vertex_adjacency
 
     mesh = _load_mesh(args.input, args)
     V, F = mesh.vertices, mesh.faces
-    edges = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1) if F.size else np.zeros((0, 2))
-    _, counts = np.unique(edges, axis=0, return_counts=True) if F.size else (None, np.zeros(0))
+    counts = edge_face_counts(F, mesh.n_vertices)
     adjacency = vertex_adjacency(F, mesh.n_vertices)
     n_comp, _ = connected_components(adjacency, directed=False)
     isolated = int(np.sum(np.diff(adjacency.indptr) == 0))

@@ -130,13 +130,10 @@ def _moments(vertices: np.ndarray, faces: np.ndarray, kind: str, name: str):
 
 
 def _require_closed(faces: np.ndarray, name: str) -> None:
+    from .geometry import edge_face_counts
+
     F = np.asarray(faces, dtype=np.int64)
-    n = int(F.max()) + 1 if F.size else 0
-    first, second = F.ravel(), F[:, [1, 2, 0]].ravel()
-    keys = np.minimum(first, second) * n + np.maximum(first, second)  # one key per edge side
-    keys.sort()  # sort + run lengths: np.unique(axis=0) is ~20x slower
-    starts = np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1], [True])))
-    counts = np.diff(starts)
+    counts = edge_face_counts(F, int(F.max()) + 1 if F.size else 0)
     if np.any(counts != 2):
         raise ConfigError(
             f"{name}: frame='volume' needs a closed mesh, but {int(np.sum(counts != 2))} edges "

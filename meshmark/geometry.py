@@ -4,8 +4,12 @@ schemes and the command line."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:  # imported where used: a detection with the ring-1 mean needs no scipy.sparse
+    import scipy.sparse as sp
 
 
 def unique_edges(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
@@ -45,6 +49,29 @@ def unique_edges(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.nda
     return u.astype(np.int64), v.astype(np.int64)
 
 
+def edge_face_counts(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """How many faces share each undirected edge (1: a boundary edge, 2: a manifold edge, more:
+    a non-manifold one), one count per edge, in the order of :func:`unique_edges`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> edge_face_counts(np.array([[0, 1, 2], [2, 1, 3]]), 4).tolist()  # edge (1, 2) is shared
+    [1, 1, 2, 1, 1]
+    """
+    n = int(n_vertices)
+    kind = np.int32 if n * n < 2**31 else np.int64
+    F = np.asarray(faces, dtype=kind).reshape(-1, 3)
+    if F.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    first = F.ravel()
+    second = F[:, [1, 2, 0]].ravel()
+    keys = np.minimum(first, second) * kind(n) + np.maximum(first, second)  # one key per edge side
+    keys.sort()  # sort + run lengths: np.unique(axis=0) is ~20x slower
+    starts = np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1], [True])))
+    return np.diff(starts)
+
+
 def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
     """Symmetric ring-1 adjacency (CSR, int8 ones, empty diagonal) from triangle faces.
 
@@ -55,6 +82,8 @@ def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
     >>> A.sum(axis=1).A1.tolist()
     [2, 2, 2, 0]
     """
+    import scipy.sparse as sp
+
     F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     n = int(n_vertices)
     if F.size == 0:
@@ -92,6 +121,8 @@ def ring_adjacency(adjacency: sp.csr_matrix, depth: int) -> sp.csr_matrix:
     >>> ring_adjacency(A, 2).sum(axis=1).A1.tolist()  # vertex 4 is in no face
     [3, 3, 3, 3, 0]
     """
+    import scipy.sparse as sp
+
     n = adjacency.shape[0]
     step = (adjacency.astype(np.int32) + sp.identity(n, dtype=np.int32, format="csr")).tocsr()
     reach = step
@@ -139,6 +170,8 @@ def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matri
     >>> bool(np.allclose(L.sum(axis=1), 0)), float(L[0, 1])  # the 45° angle at vertex 2: −cot/2
     (True, -0.5)
     """
+    import scipy.sparse as sp
+
     n = vertices.shape[0]
     rows, cols, weights = [], [], []
     for k in range(3):

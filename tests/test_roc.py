@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.special import erfc, erfinv, ndtr, ndtri
@@ -253,3 +255,16 @@ def test_correct_keys_that_could_not_be_scored_count_as_misses():
     assert missed["auc_x"] == pytest.approx(0.95)
     # no misses: the closed form, bit for bit
     assert gaussian_eer(h1, h0, missed=0) == gaussian_eer(h1, h0)
+
+
+def test_the_schemes_normal_tail_and_quantile_match_scipys():
+    from meshmark.schemes.base import normal_quantile, normal_sf
+
+    z = np.linspace(-38.0, 38.0, 2001)
+    expected = ndtr(-z)
+    got = np.array([normal_sf(float(x)) for x in z])
+    assert np.all(np.abs(got - expected) <= 1e-9 * expected + 1e-300)  # scipy flushes below ~1e-308
+    p = np.logspace(-15, -0.31, 200)
+    quantiles = np.array([normal_quantile(1.0 - float(x)) for x in p])
+    np.testing.assert_allclose(quantiles, ndtri(1.0 - p), rtol=1e-14)
+    assert np.isnan(normal_sf(math.nan)) and normal_sf(math.inf) == 0.0 and normal_sf(-math.inf) == 1.0

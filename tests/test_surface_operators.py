@@ -102,15 +102,18 @@ def test_every_lazily_registered_operator_is_registered_by_its_module():
         build_operator("nope", V, np.zeros((0, 3), dtype=int))
 
 
-def test_a_default_embedding_loads_neither_scipy_spatial_nor_scipy_special():
-    """They cost ~0.4 s of a command-line call and the default ``mean`` operator needs neither; the
-    verification of an embedding (a detection) needs scipy.special alone."""
+def test_a_default_embedding_and_detection_load_neither_scipy_spatial_nor_scipy_special():
+    """They cost ~0.4 s of a command-line call and the default ``mean`` operator needs neither, nor
+    does the verification of an embedding (a detection); a detection alone needs no scipy at all
+    (scipy.sparse alone costs a command ~0.2 s)."""
     import subprocess
     import sys
 
     script = (
         "import sys, meshmark\n"
         "mesh = meshmark.data.load('bunny-small')\n"
+        "meshmark.detect(mesh, key='k')\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))\n"
         "meshmark.embed(mesh, key='k', scheme='spoa', verify=False)\n"
         "print(sorted(m for m in ('scipy.spatial', 'scipy.special') if m in sys.modules))\n"
         "meshmark.embed(mesh, key='k', scheme='spoa')\n"
@@ -118,7 +121,7 @@ def test_a_default_embedding_loads_neither_scipy_spatial_nor_scipy_special():
     )
     out = subprocess.run([sys.executable, "-W", "ignore", "-c", script], capture_output=True, text=True,
                          check=True)
-    assert out.stdout.split("\n")[:2] == ["[]", "['scipy.special']"]
+    assert out.stdout.split("\n")[:3] == ["[]", "[]", "[]"]
 
 
 def test_registered_and_built(small):

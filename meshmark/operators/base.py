@@ -29,14 +29,17 @@ import importlib
 import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..errors import ConfigError
 from ..params import Param, with_defaults
 from ..registry import class_registrar
 from ..rows import norms
+
+if TYPE_CHECKING:  # imported where used: a detection with the ring-1 mean needs no scipy.sparse
+    import scipy.sparse as sp
 
 _OPERATORS: dict[str, type[NeighbourhoodOperator]] = {}
 
@@ -212,6 +215,8 @@ class LinearisedOperator(NeighbourhoodOperator):
     uses_points = False
 
     def __init__(self, W: sp.spmatrix, support: sp.csr_matrix, valid: np.ndarray, source: dict) -> None:
+        import scipy.sparse as sp
+
         self.W = sp.csr_matrix(W)
         self.W.sort_indices()
         self.radial_weights_t = self.W.T.tocsr()

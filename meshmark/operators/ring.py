@@ -14,14 +14,18 @@ True
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
 
 from .. import compiled
 from ..errors import ConfigError
 from ..geometry import degrees, unique_edges, vertex_adjacency
 from ..params import param
 from .base import NeighbourhoodOperator, _radii, register_operator
+
+if TYPE_CHECKING:  # imported where used: detection with the mean needs no scipy.sparse
+    import scipy.sparse as sp
 
 
 @register_operator("mean")
@@ -46,6 +50,8 @@ class MeanOperator(NeighbourhoodOperator):
         self._weights_t: sp.csr_matrix | None = None
         self._kernel = None
         if compiled.active(n, min_vertices=self.compiled_min_vertices):
+            import scipy.sparse as sp
+
             from ..compiled import ring as kernel
 
             self._kernel = kernel
@@ -66,6 +72,8 @@ class MeanOperator(NeighbourhoodOperator):
     @property
     def support(self) -> sp.csr_matrix:
         if self._support is None:
+            import scipy.sparse as sp
+
             n = self._n
             # edges are sorted by (u, v): listing every (v, u) before every (u, v) gives each row
             # its columns in ascending order (lower ones < row < upper ones), so the linear-time
@@ -80,6 +88,8 @@ class MeanOperator(NeighbourhoodOperator):
     def radial_weights_t(self) -> sp.csr_matrix:
         """``W.T`` for ``W = D⁻¹ A``; ``A`` is symmetric, so ``W.T[i, j] = A[i, j] / deg(j)``."""
         if self._weights_t is None:
+            import scipy.sparse as sp
+
             A = self.support
             self._weights_t = sp.csr_matrix(
                 (np.nan_to_num(self._inv_degree)[A.indices], A.indices, A.indptr), shape=A.shape
@@ -140,6 +150,7 @@ class KnnOperator(NeighbourhoodOperator):
                         low=1),)
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, k: int = 8) -> None:
+        import scipy.sparse as sp
         from scipy.spatial import cKDTree
 
         n = vertices.shape[0]

@@ -50,6 +50,27 @@ def scheme_class(name: str) -> type[Scheme]:
     return _SCHEMES[name]
 
 
+def normal_sf(z: float) -> float:
+    """``P(Z > z)`` of a standard normal (``scipy.special.ndtr(−z)`` to ~1e-10 relative; without
+    scipy.special, which costs a command ~0.2 s to import).
+
+    >>> round(normal_sf(0.0), 12), normal_sf(40.0) < 1e-300
+    (0.5, True)
+    """
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+def normal_quantile(p: float) -> float:
+    """The standard normal quantile of ``p`` in (0, 1) (``scipy.special.ndtri`` to ~1e-15).
+
+    >>> round(normal_quantile(1 - 1e-6), 4)
+    4.7534
+    """
+    from statistics import NormalDist
+
+    return float(NormalDist().inv_cdf(p))
+
+
 def get_scheme(name: str, **params: Any) -> Scheme:
     """Instantiate a registered scheme with its parameters.
 
@@ -399,10 +420,8 @@ tails (d_r beyond b·σ), so there is nothing to move; use a smaller b (default 
                 f"{getattr(mesh, 'name', '<mesh>')}: the reference keys found nothing to score on this "
                 "mesh (too few usable vertices for the scheme's parameters)"
             )
-        from scipy.special import ndtr, ndtri  # here: scipy.special costs ~0.15 s to import
-
         mean, std = float(null.mean()), float(null.std(ddof=1))
-        threshold = float(ndtri(1.0 - p_fa))
+        threshold = normal_quantile(1.0 - p_fa)
         details = self.info(prepared)
         results = []
         for i, own in enumerate(own_all):
@@ -417,7 +436,7 @@ tails (d_r beyond b·σ), so there is nothing to move; use a smaller b (default 
                     detected=bool(z > threshold),
                     threshold=threshold,
                     p_fa=float(p_fa),
-                    p_value=float(ndtr(-z)),
+                    p_value=normal_sf(z),
                     p_value_empirical=float((np.sum(null >= own) + 1) / (null.size + 1))
                     if np.isfinite(own) else math.nan,
                     ratio=float(ratios[i]),

@@ -26,10 +26,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..errors import ConfigError, InsufficientVerticesError
 from ..keys import KeyLike, key_streams
@@ -49,6 +48,9 @@ from .common import (
     radial_move,
     scheme_frame,
 )
+
+if TYPE_CHECKING:  # imported where used: detection needs no scipy.sparse of its own
+    import scipy.sparse as sp
 
 
 @dataclass
@@ -103,6 +105,8 @@ def _nearest(theta_sorted: np.ndarray, order: np.ndarray, angles: np.ndarray) ->
 
 
 def _with_self(support: sp.csr_matrix) -> sp.csr_matrix:
+    import scipy.sparse as sp
+
     return (support + sp.identity(support.shape[0], dtype=support.dtype, format="csr")).tocsr()
 
 
