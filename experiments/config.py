@@ -33,7 +33,6 @@ Example
 
 from __future__ import annotations
 
-import importlib
 import json
 import math
 import re
@@ -54,6 +53,8 @@ from pydantic import (
 )
 
 from meshmark.errors import ConfigError, MeshmarkError
+
+from .plugins import import_plugins, resolve_plugin
 
 #: the identity attack, a sweep's "no attack" (level 0)
 NONE_ATTACK = "none"
@@ -257,44 +258,6 @@ def load_config(path: str | Path) -> ExperimentConfig:
         return ExperimentConfig.model_validate(data)
     except ValidationError as exc:
         raise _fail(path, _pydantic_message(exc)) from None
-
-
-def resolve_plugin(spec: str, config_dir: Path) -> str:
-    """A plugin entry as imported: a module name as given, a ``.py`` file as an absolute path
-    (found relative to the current directory, else to the config's)."""
-    if not spec.endswith(".py"):
-        return spec
-    for candidate in (Path(spec), config_dir / spec):
-        if candidate.is_file():
-            return str(candidate.resolve())
-    raise ConfigError(f"plugins: no such file {spec!r} (relative to the current directory or the config)")
-
-
-def import_plugins(modules: list[str], path: Path | str = "<config>") -> None:
-    """Import the plugins (which register schemes or attacks): module names, or ``.py`` files."""
-    import sys
-    from importlib.util import module_from_spec, spec_from_file_location
-
-    for module in modules:
-        try:
-            if not module.endswith(".py"):
-                importlib.import_module(module)
-                continue
-            name = "meshmark_plugin_" + re.sub(r"\W", "_", str(Path(module).resolve()))
-            if name in sys.modules:
-                continue
-            spec = spec_from_file_location(name, module)
-            if spec is None or spec.loader is None:
-                raise ImportError(f"not a Python file: {module}")
-            loaded = module_from_spec(spec)
-            sys.modules[name] = loaded
-            try:
-                spec.loader.exec_module(loaded)
-            except BaseException:
-                del sys.modules[name]
-                raise
-        except (ImportError, OSError) as exc:
-            raise ConfigError(f"{path}: plugins: cannot import {module!r} ({exc})") from None
 
 
 def resolve_mesh(spec: str, config_dir: Path) -> tuple[str, str]:

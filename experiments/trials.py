@@ -37,7 +37,7 @@ from meshmark.keys import derive_seed, key_fingerprint
 from meshmark.mesh import Mesh
 from meshmark.schemes.base import DEFAULT_P_FA
 
-from .config import import_plugins
+from .plugins import import_plugins
 from .serialise import jsonable
 
 #: kinds of trials, in the order rows are sorted

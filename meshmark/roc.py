@@ -56,8 +56,7 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy import stats
-from scipy.special import ndtr, ndtri
+from scipy.special import betaincinv, ndtr, ndtri  # not scipy.stats: ~0.7 s to import
 
 from .errors import ConfigError
 
@@ -249,10 +248,23 @@ def clopper_pearson(errors: int, trials: int, level: float = 0.95) -> tuple[floa
     alpha = 1.0 - float(level)
     low, high = 0.0, 1.0
     if errors > 0:
-        low = float(stats.beta.ppf(alpha / 2, errors, trials - errors + 1))
+        low = float(betaincinv(errors, trials - errors + 1, alpha / 2))  # the beta quantile
     if errors < trials:
-        high = float(stats.beta.ppf(1 - alpha / 2, errors + 1, trials - errors))
+        high = float(betaincinv(errors + 1, trials - errors, 1 - alpha / 2))
     return low, high
+
+
+def _average_ranks(values: np.ndarray) -> np.ndarray:
+    """Ranks from 1, tied values sharing the mean of their ranks (``scipy.stats.rankdata``)."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    new = np.concatenate(([True], ordered[1:] != ordered[:-1]))
+    group = np.cumsum(new) - 1
+    starts = np.flatnonzero(np.concatenate((new, [True])))
+    mean_rank = 0.5 * (starts[:-1] + starts[1:] + 1)  # ranks starts+1 .. ends, averaged
+    ranks = np.empty(values.size)
+    ranks[order] = mean_rank[group]
+    return ranks
 
 
 def auc(h1, h0) -> float:
@@ -264,7 +276,7 @@ def auc(h1, h0) -> float:
     (1.0, 0.5)
     """
     s1, s0 = _samples(h1, h0)
-    ranks = stats.rankdata(np.concatenate((s1, s0)))  # average ranks: ties count ½
+    ranks = _average_ranks(np.concatenate((s1, s0)))  # ties count ½
     u1 = float(np.sum(ranks[: s1.size])) - s1.size * (s1.size + 1) / 2.0
     return u1 / (s1.size * s0.size)
 

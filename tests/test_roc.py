@@ -268,3 +268,21 @@ def test_the_schemes_normal_tail_and_quantile_match_scipys():
     quantiles = np.array([normal_quantile(1.0 - float(x)) for x in p])
     np.testing.assert_allclose(quantiles, ndtri(1.0 - p), rtol=1e-14)
     assert np.isnan(normal_sf(math.nan)) and normal_sf(math.inf) == 0.0 and normal_sf(-math.inf) == 1.0
+
+
+def test_clopper_pearson_and_auc_match_scipy_stats():
+    from scipy import stats
+
+    from meshmark.roc import _average_ranks, auc, clopper_pearson
+
+    for errors, trials in [(0, 20), (1, 20), (5, 1000), (999, 1000), (1000, 1000), (3, 7)]:
+        low, high = clopper_pearson(errors, trials)
+        want_low = stats.beta.ppf(0.025, errors, trials - errors + 1) if errors else 0.0
+        want_high = stats.beta.ppf(0.975, errors + 1, trials - errors) if errors < trials else 1.0
+        assert low == pytest.approx(want_low, rel=1e-12, abs=0) and high == pytest.approx(want_high, rel=1e-12)
+    rng = np.random.default_rng(3)
+    values = np.round(rng.normal(size=500), 1)  # many ties
+    assert np.array_equal(_average_ranks(values), stats.rankdata(values))
+    h1, h0 = values[:250] + 0.3, values[250:]
+    u = stats.mannwhitneyu(h1, h0, method="asymptotic").statistic
+    assert auc(h1, h0) == pytest.approx(u / (h1.size * h0.size), rel=1e-12)
