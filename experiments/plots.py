@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import re
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -186,11 +187,14 @@ def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]
 
 @_styled
 def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMATS,
-             composite: bool = False) -> list[str]:
-    """ROC figures, one per mesh × attack × wrong-key kind × score (and the composites if asked)."""
+             composite: bool = False, has_z: bool | None = None) -> list[str]:
+    """ROC figures, one per mesh × attack × wrong-key kind × score (and the composites if asked).
+
+    ``has_z``: whether z-score panels are drawn (default: where the trials hold z-scores)."""
     plt = _pyplot()
     paths: list[str] = []
-    has_z = bool(np.isfinite(trials["zscore"].to_numpy(dtype=float)).any())
+    if has_z is None:
+        has_z = bool(np.isfinite(trials["zscore"].to_numpy(dtype=float)).any())
     scores = [name for name in SCORES if name == "ratio" or has_z]
     for (mesh, attack), block in trials.groupby(["mesh", "attack"], sort=False):
         settings_vary = block["setting"].nunique() > 1
@@ -331,22 +335,44 @@ def eer_by_level_figure(table: pd.DataFrame):
     return fig
 
 
+def _draw_block(job: tuple) -> list[str]:
+    """A worker's share of :func:`draw_all`: the ROC figures and histograms of one mesh × attack."""
+    block, figures_dir, formats, composite, has_z = job
+    with _style():
+        return draw_roc(block, figures_dir, formats, composite, has_z) + draw_histograms(block, figures_dir,
+                                                                                         formats)
+
+
 def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame | None = None,
-             *, formats: Sequence[str] = FORMATS, composite: bool = False) -> list[str]:
+             *, formats: Sequence[str] = FORMATS, composite: bool = False, workers: int = 1) -> list[str]:
     """All figures of a trial table into ``figures_dir``; returns the written paths.
 
     ``table`` is the run's :func:`~experiments.tables.summarise` output, computed here if
-    not given (only runs with several settings need it).
+    not given (only runs with several settings need it).  ``workers`` > 1 draws the meshes' and
+    attacks' figures in that many processes (the same files; matplotlib draws one figure at a time).
     """
     from .tables import summarise
 
     formats = parse_formats(formats)
     figures_dir = Path(figures_dir)
     figures_dir.mkdir(parents=True, exist_ok=True)
-    with _style():
-        paths = draw_roc(trials, figures_dir, formats, composite)
-        paths += draw_histograms(trials, figures_dir, formats)
-        if trials["setting"].nunique() > 1:
+    has_z = bool(np.isfinite(trials["zscore"].to_numpy(dtype=float)).any())
+    jobs = [(block, figures_dir, formats, composite, has_z)
+            for _, block in trials.groupby(["mesh", "attack"], sort=False)]
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        from .executors import _single_threaded_children
+
+        with _single_threaded_children(), ProcessPoolExecutor(
+                max_workers=min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
+            drawn = list(pool.map(_draw_block, jobs))
+    else:
+        drawn = [_draw_block(job) for job in jobs]
+    paths = [path for block in drawn for path in block]
+    if trials["setting"].nunique() > 1:
+        with _style():
             paths += draw_eer_by_level(summarise(trials) if table is None else table, figures_dir, formats)
     return paths
 
@@ -366,4 +392,5 @@ def redraw(results_dir: str | Path, *, formats: Sequence[str] = FORMATS,
     if not path.is_file():
         raise ConfigError(f"{results_dir}: no trials.parquet here; run the experiment first")
     trials = pd.read_parquet(path)
-    return draw_all(trials, results_dir / "figures", formats=formats, composite=composite)
+    return draw_all(trials, results_dir / "figures", formats=formats, composite=composite,
+                    workers=min(2, os.cpu_count() or 1))

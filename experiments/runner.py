@@ -506,7 +506,8 @@ def run(
                                out / "compare.md")
         from .plots import draw_all
 
-        drawn = draw_all(trials, out / "figures", table) if figures else []
+        drawn = draw_all(trials, out / "figures", table,
+                         workers=min(parallel, os.cpu_count() or 1)) if figures else []
         timing["report_wall"] = time.perf_counter() - report_start
         timing["wall"] = time.perf_counter() - started
 
