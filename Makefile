@@ -32,8 +32,19 @@ test-slow: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m ruff check meshmark attacks experiments tests benchmarks
 
+# every speed figure of the project, each beside its ratio, in one run; the report is kept in
+# results/bench/ (the sweeps at BENCH_KEYS keys; make bench-sweep runs a whole config)
+BENCH_KEYS ?= 200
+BENCH_OUT := results/bench/bench-$(shell date +%Y%m%d-%H%M%S).txt
 bench: $(STAMP)
-	$(PY) benchmarks/bench_schemes.py
+	@mkdir -p results/bench
+	@( set -e; \
+	  echo "== schemes"; OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/bench_schemes.py; \
+	  echo "== detection"; $(PY) benchmarks/bench_detect.py; \
+	  echo "== sweep, eq 11"; $(PY) benchmarks/bench_sweep.py --config configs/table2-ring1.yaml --keys $(BENCH_KEYS); \
+	  echo "== sweep, eq 14"; $(PY) benchmarks/bench_sweep.py --config configs/table2.yaml --keys $(BENCH_KEYS); \
+	  echo "== a run killed half-way"; $(PY) benchmarks/bench_sweep.py --kill-at 0.5 ) 2>&1 | tee $(BENCH_OUT)
+	@echo "report: $(BENCH_OUT)"
 
 # a sweep against the decimator's own time for its decimations, in one run (CONFIG, KEYS, WORKERS)
 CONFIG ?= configs/table2.yaml

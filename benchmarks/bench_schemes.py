@@ -117,7 +117,8 @@ def main() -> None:
     args = parser.parse_args()
     reference = machine_reference()
     print(f"machine reference: {reference * 1e3:.1f} ms (a fixed numpy workload; compare runs by it)")
-    bunny = meshmark.data.load("bunny")
+    loaded = meshmark.data.load("bunny")
+    bunny = Mesh(loaded.vertices, loaded.faces, "bunny")
     meshes = [bunny] if args.quick else [bunny, subdivided(bunny, 2)]
     rows = []
     for mesh in meshes:

@@ -109,7 +109,7 @@ def _run_command(config: Path, out: Path) -> list[str]:
     return [sys.executable, "-m", "experiments.cli", "run", str(config), "--out", str(out), "--no-figures"]
 
 
-def killed_and_resumed(kill_at: float) -> None:
+def killed_and_resumed(kill_at: float, keys: int | None = None) -> None:
     import pandas as pd
 
     from experiments.runner import compare_trials
@@ -117,7 +117,8 @@ def killed_and_resumed(kill_at: float) -> None:
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     with tempfile.TemporaryDirectory() as tmp:
         config = Path(tmp) / "bench-kill.yaml"
-        config.write_text(KILL_CONFIG)
+        n = keys or 100
+        config.write_text(KILL_CONFIG.replace("correct: 100, wrong: 100", f"correct: {n}, wrong: {n}"))
         clean, killed = Path(tmp) / "clean", Path(tmp) / "killed"
         started = time.perf_counter()
         subprocess.run(_run_command(config, clean), env=env, check=True, capture_output=True)
@@ -133,7 +134,7 @@ def killed_and_resumed(kill_at: float) -> None:
         resumed = time.perf_counter() - started
         same = compare_trials(pd.read_parquet(clean / "trials.parquet"),
                               pd.read_parquet(killed / "trials.parquet"))
-    print(f"uninterrupted run (Bunny, 100 + 100 keys, 0/10/20 %, 2 workers): {whole:.1f} s wall; killed at "
+    print(f"uninterrupted run (Bunny, {n} + {n} keys, 0/10/20 %, 2 workers): {whole:.1f} s wall; killed at "
           f"{kill_at:.0%} ({shards} shards kept), resumed in {resumed:.1f} s = {resumed / whole:.2f} of the "
           f"uninterrupted run (target {RESUME_TARGET:.2f}); rows equal to the uninterrupted run's: {same}")
 
@@ -148,7 +149,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     if args.kill_at is not None:
-        killed_and_resumed(args.kill_at)
+        killed_and_resumed(args.kill_at, args.keys)
     else:
         sweep_against_floor(args.config, args.keys, args.workers)
 
