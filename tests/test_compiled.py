@@ -54,6 +54,8 @@ def test_when_the_compiled_kernels_run(monkeypatch):
     assert not compiled.active(compiled.MIN_VERTICES)  # never loads numba itself
     assert not compiled.wanted(compiled.MIN_VERTICES - 1)
     assert not loads
+    assert not compiled.wanted(10**7, by_size=False)  # a detection loads it by the time rule only
+    assert not loads
     assert compiled.wanted(compiled.MIN_VERTICES)  # an embedding this large loads it
     assert loads
     monkeypatch.setitem(sys.modules, "numba", numba)

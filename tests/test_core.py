@@ -66,6 +66,23 @@ def test_frame_kinds_are_similarity_equivariant(small_bunny, kind):
     assert np.allclose(frame2.eigenvalues, scale**2 * frame.eigenvalues)
 
 
+def test_area_frame_is_the_surface_moments(small_bunny):
+    """Centre and covariance of kind="area" against the per-face formula written out in (m, 3)
+    products: centroid s/3 and second moment (a aᵀ + b bᵀ + c cᵀ + s sᵀ)/12, area-weighted."""
+    from meshmark.frame import _moments
+
+    V, F = small_bunny.vertices, small_bunny.faces
+    a, b, c = (V[F[:, k]] for k in range(3))
+    w = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    s = a + b + c
+    centre = w @ s / (3 * w.sum())
+    second = sum(np.einsum("i,ij,ik->jk", w, x, x) for x in (a, b, c, s)) / (12 * w.sum())
+    got_centre, got_cov = _moments(V, F, "area", "bunny-small")
+    np.testing.assert_allclose(got_centre, centre, rtol=0, atol=1e-14 * abs(V).max())
+    np.testing.assert_allclose(got_cov, second - np.outer(centre, centre), rtol=0,
+                               atol=1e-12 * abs(V).max() ** 2)
+
+
 def test_volume_frame_needs_closed_mesh(bunny):
     with pytest.raises(ConfigError, match="closed mesh"):
         canonical_frame(bunny.vertices, bunny.faces, kind="volume")

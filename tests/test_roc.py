@@ -279,7 +279,8 @@ def test_clopper_pearson_and_auc_match_scipy_stats():
         low, high = clopper_pearson(errors, trials)
         want_low = stats.beta.ppf(0.025, errors, trials - errors + 1) if errors else 0.0
         want_high = stats.beta.ppf(0.975, errors + 1, trials - errors) if errors < trials else 1.0
-        assert low == pytest.approx(want_low, rel=1e-12, abs=0) and high == pytest.approx(want_high, rel=1e-12)
+        assert low == pytest.approx(want_low, rel=1e-12, abs=0)
+        assert high == pytest.approx(want_high, rel=1e-12)
     rng = np.random.default_rng(3)
     values = np.round(rng.normal(size=500), 1)  # many ties
     assert np.array_equal(_average_ranks(values), stats.rankdata(values))

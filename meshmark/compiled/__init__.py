@@ -54,15 +54,17 @@ def mode() -> str:
     return value
 
 
-def wanted(n_vertices: int, min_vertices: int = LOADED_MIN_VERTICES) -> bool:
+def wanted(n_vertices: int, min_vertices: int = LOADED_MIN_VERTICES, by_size: bool = True) -> bool:
     """Whether work on ``n_vertices`` runs compiled; loads numba if it decides so.
 
-    ``min_vertices``: the size from which the kernel pays once numba is loaded.
+    ``min_vertices``: the size from which the kernel pays once numba is loaded.  ``by_size``
+    False: a large mesh alone does not load numba (a detection, cheap in numpy at any size,
+    loads it only by the time rule).
     """
     chosen = mode()
     if chosen == "never":
         return False
-    if chosen == "always" or n_vertices >= MIN_VERTICES:
+    if chosen == "always" or (by_size and n_vertices >= MIN_VERTICES):
         return available()
     if n_vertices >= min_vertices and _numpy_seconds >= LOAD_SECONDS:
         return available()  # the process has spent the load's cost in numpy: load it now

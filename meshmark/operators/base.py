@@ -58,6 +58,7 @@ _BUILTIN_MODULES = {
     "quadric": "surface",
     "bezier": "bezier",
     "heat": "heat",
+    "cotan": "cotan",
 }
 
 

@@ -299,13 +299,19 @@ class SPOA(Scheme):
                       for i in range(len(tails[0]))]
         size = hi_u - lo_u
         n_members = int(size.sum())
-        direct = (prepared._counter is None and not compiled.active(n, TAIL_KERNEL_MIN_VERTICES)
+        # the compiled counts run while numba is loaded, and load it once this process has spent
+        # as long in numpy counts as loading costs (the rule of meshmark.compiled)
+        kernel = compiled.wanted(n, TAIL_KERNEL_MIN_VERTICES, by_size=False)
+        direct = (prepared._counter is None and not kernel
                   and n_members * len(thresholds) * len(tail_sides) <= DIRECT_COUNT_FACTOR * 2 * n)
+        started = time.perf_counter()
         members = None
         if direct:  # few keys: compare each member, cheaper than building the range counter
             rows, positions = range_members(lo_u, size)
             members = (rows, prepared.d_sorted[0][positions])
         counts = tail_counts(prepared, lo_u, hi_u, members, tail_sides, thresholds)
+        if not kernel:
+            compiled.record_numpy(n, time.perf_counter() - started, TAIL_KERNEL_MIN_VERTICES)
         n_int = np.bincount(group, minlength=2 * len(keys))
         out = np.full((len(thresholds), len(keys), 2), np.nan)
         for t, count in enumerate(counts):
