@@ -6,9 +6,6 @@ schemes:
   - {name: spoa-robust}
   - {name: cho-1, alpha: 0.05}
   - {name: cho-2, alpha: 0.3}
-  - {name: spoa-robust, label: spoa-robust heat, operator: heat, operator_params: {scale: 0.002},
-     t_deg: 0.5, eps_deg: 0.5, refresh: 10, snr_db: spoa-mesh, snr_margin_db: auto,
-     statistic: tail-contrast}
 keys: {correct: 100, wrong: 100, seed: 0}
 attacks:
   - {name: none, levels: [0]}

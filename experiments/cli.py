@@ -265,6 +265,15 @@ def verdict(result) -> str:
     return f"marked: {text} ({p})"
 
 
+def _statistic_text(scheme) -> str:
+    """What a detection's ratio is, in words."""
+    statistic = scheme.params.get("statistic", "tail")
+    if statistic == "tail":
+        return "the paper's D_w" if scheme.name in ("poa", "spoa", "spoa-robust") else "the scheme's score"
+    return f"statistic {statistic}: D_w less the opposite tails' share" if statistic == "tail-contrast" else \
+        f"statistic {statistic}"
+
+
 def cmd_detect(args: argparse.Namespace) -> int:
     from meshmark.keys import Key, canonical_key, key_fingerprint
 
@@ -284,7 +293,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
         f"z is the key's score against {result.n_reference} reference keys scored on this mesh; above "
         f"{result.threshold:.2f} the chance that an unmarked mesh reads so high is below p_fa "
         f"{result.p_fa:g}",
-        f"ratio {result.ratio:.4f} for the key (the paper's D_w for poa and spoa), "
+        f"ratio {result.ratio:.4f} for the key ({_statistic_text(scheme)}), "
         f"{sign * result.null_mean:.4f} ± {result.null_std:.4f} for the reference keys ({direction} is more "
         "marked)",
     ]

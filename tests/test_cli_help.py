@@ -138,7 +138,7 @@ CASES = [
      "operator_params.k = 0 is out of range; valid: an integer ≥ 1; see meshmark schemes spoa"),
     ("spoa", {"operator_params": {"scale": 0.002}}, "operator_params.scale=0.002",
      "operator mean has no parameter scale (operator_params.scale = 0.002) (scale is a parameter of operator "
-     "heat); its parameters: none; see meshmark schemes spoa"),
+     "cotan, heat); its parameters: none; see meshmark schemes spoa"),
 ]
 
 

@@ -171,7 +171,7 @@ def test_the_key_file_secret_embeds_the_watermark_of_the_same_text_as_a_plain_ke
     ("flags", "named"),
     [
         ("--scheme spoa", ["--scheme spoa", "records scheme = spoa-robust"]),
-        ("--param t_deg=1.4", ["--param t_deg=1.4", "records t_deg = 0.7"]),
+        ("--param t_deg=1.4", ["--param t_deg=1.4", "records t_deg = 0.5"]),
         ("--param frame=vertex", ["--param frame=vertex", "records frame = 'area'"]),
     ],
 )
@@ -282,7 +282,8 @@ def test_a_lossy_output_is_verified_as_the_file_holds_it(work):
 def test_detect_prints_a_one_line_verdict_first_and_orientation_internals_only_in_json(work, robust):
     out = meshmark_cli("meshmark detect marked.ply --key-file robust.key", work)
     assert re.fullmatch(r"marked: z = \d+\.\d > 4\.75 \(p ≈ \de-\d+\)", out.stdout.splitlines()[0])
-    assert "oriented" not in out.stdout and "axis" not in out.stdout and "-0." not in out.stdout
+    assert "oriented" not in out.stdout and "axis" not in out.stdout
+    assert "ratio -0." in out.stdout and "statistic tail-contrast" in out.stdout  # the default's statistic
     full = json.loads(meshmark_cli("meshmark detect marked.ply --key-file robust.key --json", work).stdout)
     fields = set(meshmark.DetectionResult.__dataclass_fields__)
     assert fields <= set(full) and {"orientation", "null_mean", "raw_score"} <= set(full)

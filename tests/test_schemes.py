@@ -196,9 +196,13 @@ def test_spoa_robust_is_a_separate_named_option():
     assert get_scheme("spoa").params["frame"] == "vertex"  # the paper's, unchanged
     robust = get_scheme("spoa-robust")
     assert robust.params["frame"] == "area" and robust.name == "spoa-robust"
-    # its default: the scale embedding at the faithful SNR, t 0.7, b 0.3 (measured best)
-    assert {k: robust.params[k] for k in ("embedding", "snr_db", "t_deg", "b")} == {
-        "embedding": "scale", "snr_db": "spoa", "t_deg": 0.7, "b": 0.3}
+    # its default: the scale embedding at the faithful SNR, with the cotan operator, t 0.5, ε 0.5,
+    # ten corrections and tail-contrast at 0.4 (measured best)
+    names = ("embedding", "snr_db", "t_deg", "eps_deg", "operator", "refresh", "statistic", "thresholds")
+    assert {k: robust.params[k] for k in names} == {
+        "embedding": "scale", "snr_db": "spoa", "t_deg": 0.5, "eps_deg": 0.5, "operator": "cotan",
+        "refresh": 10, "statistic": "tail-contrast", "thresholds": (0.4,)}
+    assert get_scheme("spoa-robust", statistic="tail-mean").params["thresholds"] == (0.2, 0.3, 0.4, 0.5)
     # with the cut and the vertex frame it is the paper's spoa, parameter for parameter
     extra = {"embedding": "cut", "strength": 0.75, "snr_db": None, "statistic": "tail", "refresh": 0}
     cut = get_scheme("spoa-robust", frame="vertex", embedding="cut")
@@ -311,7 +315,9 @@ def test_interval_lookup_equals_searchsorted(t_deg):
 
 def test_spoa_robust_scale_embedding_shrinks_the_labelled_side(small_bunny):
     key = "scale-embedding-key"
-    scheme = get_scheme("spoa-robust", embedding="scale", strength=0.6)
+    # the ring-1 mean's weights do not move with the vertices: one solve is exact
+    exact = {"operator": "mean", "refresh": 0, "statistic": "tail"}
+    scheme = get_scheme("spoa-robust", embedding="scale", strength=0.6, **exact)
     marked, report = scheme.embed(small_bunny, key)
     assert np.array_equal(marked.faces, small_bunny.faces)
     # in the original frame, every vertex of the labelled side keeps 40 % of its d_r, the rest 100 %
@@ -332,7 +338,7 @@ def test_spoa_robust_scale_embedding_shrinks_the_labelled_side(small_bunny):
     assert scheme.detect(marked, key, n_reference=32).detected
     assert not scheme.detect(small_bunny, key, n_reference=32).detected
     # the SNR target is met exactly (displacement is linear in the strength)
-    _, at_target = get_scheme("spoa-robust", embedding="scale", snr_db=52.0).embed(small_bunny, key)
+    _, at_target = get_scheme("spoa-robust", embedding="scale", snr_db=52.0, **exact).embed(small_bunny, key)
     assert at_target.snr_db == pytest.approx(52.0, abs=1e-9)
 
 
@@ -402,12 +408,13 @@ def test_tail_mean_statistic_is_the_mean_of_the_per_threshold_ratios_and_detects
     tail_mean = get_scheme("spoa-robust", statistic="tail-mean", thresholds=thresholds)
     assert tail_mean.params["thresholds"] == thresholds and not tail_mean.higher_is_marked
     assert get_scheme("spoa-robust", statistic="tail-mean").params["thresholds"] == (0.2, 0.3, 0.4, 0.5)
-    assert "thresholds" not in get_scheme("spoa-robust").params  # other settings keep their parameters
+    assert "thresholds" not in get_scheme("spoa-robust", statistic="tail").params  # others keep theirs
     key = "tail-mean-key"
     marked, _ = tail_mean.embed(small_bunny, key)
     keys = [key] + [f"another-key-{i:04d}" for i in range(30)]  # past the direct count: the range counter
     prepared = tail_mean.prepare(marked)
-    per_threshold = [get_scheme("spoa-robust", b=b).ratios_by_orientation(prepared, keys) for b in thresholds]
+    per_threshold = [get_scheme("spoa-robust", b=b, statistic="tail").ratios_by_orientation(prepared, keys)
+                     for b in thresholds]
     both = tail_mean.ratios_by_orientation(prepared, keys)
     np.testing.assert_allclose(both, np.mean(per_threshold, axis=0), rtol=1e-12)
     one = tail_mean.ratios_by_orientation(tail_mean.prepare(marked), [key])  # the direct count
@@ -437,7 +444,7 @@ def _contrast_by_hand(scheme, mesh, key, flip=False):
 def test_tail_contrast_equals_the_per_interval_reading_and_detects(small_bunny):
     contrast = get_scheme("spoa-robust", statistic="tail-contrast", thresholds=(0.2, 0.4))
     assert contrast.params["thresholds"] == (0.2, 0.4) and not contrast.higher_is_marked
-    assert get_scheme("spoa-robust", statistic="tail-contrast").params["thresholds"] == (0.2, 0.3, 0.4, 0.5)
+    assert get_scheme("spoa-robust", statistic="tail-contrast").params["thresholds"] == (0.4,)
     key = "tail-contrast-key"
     marked, _ = contrast.embed(small_bunny, key)
     keys = [key] + [f"another-key-{i:04d}" for i in range(30)]  # past the direct count: the range counter
@@ -469,7 +476,7 @@ def test_tail_contrast_equals_the_per_interval_reading_and_detects(small_bunny):
      r"thresholds = 0.3,0 is out of range; valid: a list of numbers, each in \(0, 10\]"),
     ({"statistic": "tail-mean", "thresholds": [0.3, float("nan")]}, r"each in \(0, 10\]"),
     ({"statistic": "tail-contrast", "thresholds": [-0.3]}, r"each in \(0, 10\]"),
-    ({"thresholds": [0.3]}, "only to statistic='tail-mean' or 'tail-contrast'"),
+    ({"statistic": "tail", "thresholds": [0.3]}, "only to statistic='tail-mean' or 'tail-contrast'"),
     ({"statistic": "spread", "thresholds": [0.3]},
      "statistic = 'spread' is not a valid choice; valid: one of tail, tail-mean, tail-contrast"),
 ])

@@ -514,7 +514,7 @@ def _readings(scheme, mesh, marked, key):
 def test_heat_operator_checks_its_options_and_scale_embedding_uses_it(small_bunny):
     with pytest.raises(ConfigError, match="scale must be a number"):
         build_operator("heat", small_bunny.vertices, small_bunny.faces, scale=0)
-    scheme = get_scheme("spoa-robust", operator="heat", strength=0.5)
+    scheme = get_scheme("spoa-robust", operator="heat", strength=0.5, refresh=0, statistic="tail")
     marked, report = scheme.embed(small_bunny, "heat-embedding-key")
     d0, d1, r0, member, w = _readings(scheme, small_bunny, marked, "heat-embedding-key")
     inside = member >= 0
@@ -529,9 +529,10 @@ def test_refresh_flattens_against_the_marked_meshs_own_heat_operator(small_bunny
     ratios = {}
     for refresh in (0, 2):
         scheme = get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, strength=1.0,
-                            refresh=refresh)
+                            refresh=refresh, statistic="tail", t_deg=0.7, eps_deg=0.7)
         marked, report = scheme.embed(small_bunny, key)
-        read = get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, refresh=refresh)
+        read = get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, refresh=refresh,
+                          statistic="tail", t_deg=0.7, eps_deg=0.7)
         ratios[refresh] = float(read.ratios(read.prepare(marked), [key])[0])  # as detection reads it
         assert report.iterations == 1 + refresh
         if refresh:
@@ -553,8 +554,8 @@ def test_refresh_is_checked(params, message):
 
 def test_refresh_spends_no_more_than_the_snr_target(small_bunny):
     key = "heat-refresh-key-02"
-    options = {"operator": "heat", "operator_params": {"scale": 0.004}}
-    _, flat = get_scheme("spoa-robust", strength=1.0, **options).embed(small_bunny, key)
+    options = {"operator": "heat", "operator_params": {"scale": 0.004}, "t_deg": 0.7, "eps_deg": 0.7}
+    _, flat = get_scheme("spoa-robust", strength=1.0, refresh=0, **options).embed(small_bunny, key)
     target = flat.snr_db - 1.0  # room for part of the corrections only
     _, report = get_scheme("spoa-robust", snr_db=target, refresh=3, **options).embed(small_bunny, key)
     assert report.details["strength"] == 1.0  # the first flattening fits the target
@@ -563,6 +564,7 @@ def test_refresh_spends_no_more_than_the_snr_target(small_bunny):
 
 
 def _mesh_snr_scheme(**params):
+    params = {"refresh": 0, "t_deg": 0.7, "eps_deg": 0.7, **params}  # the settings these tests were made for
     return get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, snr_db="spoa-mesh",
                       **params)
 
@@ -605,8 +607,8 @@ def test_spoa_mesh_keeps_the_budget_that_the_whole_marking_does_not_need(fresh_b
     scheme = _mesh_snr_scheme()
     _, report = scheme.embed(fresh_bunny, "spoa-mesh-key-01")
     assert report.details["amount"] == 1.0 and report.details["strength"] == 1.0
-    _, per_key = get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}).embed(
-        fresh_bunny, "spoa-mesh-key-01")
+    _, per_key = get_scheme("spoa-robust", operator="heat", operator_params={"scale": 0.004}, refresh=0,
+                            t_deg=0.7, eps_deg=0.7).embed(fresh_bunny, "spoa-mesh-key-01")
     assert per_key.details["strength"] == 1.0  # the per-key match is capped the same way
     assert report.snr_db == pytest.approx(per_key.snr_db, abs=1e-9)
 
@@ -669,3 +671,56 @@ def test_spoa_mesh_is_checked():
         get_scheme("spoa-robust", embedding="cut", snr_db="spoa-mesh")
     with pytest.raises(ConfigError, match="'spoa' or 'spoa-mesh'"):
         get_scheme("spoa-robust", snr_db="spoa-median")
+
+
+# --- cotan (beyond the paper): the explicit step, sparse ------------------------------------
+
+
+def test_cotan_is_one_explicit_heat_step_of_the_cotangent_laplacian(small):
+    from meshmark.geometry import cotangent_laplacian, vertex_areas
+
+    V, F, P = small
+    op = build_operator("cotan", V, F, scale=0.003)
+    L, mass = cotangent_laplacian(V, F), vertex_areas(V, F)
+    tau = (0.003 * math.sqrt(mass.sum())) ** 2
+    r = np.linalg.norm(P, axis=1)
+    expected = r - tau * (L @ r) / mass  # H = r − τ M⁻¹ L r
+    np.testing.assert_allclose(op(P), expected, rtol=0, atol=1e-12 * r.max())
+    np.testing.assert_allclose(op.radial_weights_t.T @ r, expected, rtol=0, atol=1e-12 * r.max())
+    assert op.describe() == {"operator": "cotan", "scale": 0.003, "tau": pytest.approx(tau)}
+
+
+def test_cotan_solve_side_is_the_generic_sparse_solve(small):
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    V, F, P = small
+    op = build_operator("cotan", V, F)
+    side = np.sort(np.random.default_rng(5).choice(V.shape[0], V.shape[0] // 3, replace=False))
+    change = np.random.default_rng(6).normal(size=side.size)
+    W = op.radial_weights_t.T.tocsr()
+    generic = spsolve((sp.identity(side.size, format="csr") - W[side][:, side]).tocsc(), change)
+    np.testing.assert_allclose(op.solve_side(side, change), generic, rtol=1e-8,
+                               atol=1e-10 * abs(generic).max())
+
+
+def test_cotan_scale_embedding_shrinks_the_side_as_asked(small_bunny):
+    scheme = get_scheme("spoa-robust", operator="cotan", strength=0.5, refresh=0)
+    marked, report = scheme.embed(small_bunny, "cotan-embedding-key")
+    d0, d1, r0, member, w = _readings(scheme, small_bunny, marked, "cotan-embedding-key")
+    inside = member >= 0
+    side = inside & (w[np.where(inside, member, 0)] * d0 > 0)
+    assert side.sum() > 100
+    # read with the original's operator, one solve is exact (the marked mesh's own weights differ:
+    # what refresh corrects)
+    np.testing.assert_allclose(d1[side], 0.5 * d0[side], rtol=1e-6, atol=1e-9 * r0.max())
+    marked_reading = scheme.ratios(scheme.prepare(marked), ["cotan-embedding-key"])[0]
+    assert marked_reading < scheme.ratios(scheme.prepare(small_bunny), ["cotan-embedding-key"])[0]
+
+
+def test_cotan_needs_faces_and_a_positive_scale(small):
+    V, F, _ = small
+    with pytest.raises(ConfigError, match="scale"):
+        build_operator("cotan", V, F, scale=0)
+    with pytest.raises(Exception, match="no faces"):
+        build_operator("cotan", V, np.zeros((0, 3), dtype=np.int64))

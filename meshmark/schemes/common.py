@@ -20,7 +20,7 @@ from .base import EmbedReport
 OPERATOR = Param(
     "operator", "str", "mean",
     "the neighbourhood operator H that predicts r: mean (eq 11), bezier (eq 14), quadric (eq 15), "
-    "median, knn, heat", choices=operator_choices,
+    "median, knn, heat, cotan", choices=operator_choices,
 )
 OPERATOR_PARAMS = Param(
     "operator_params", "dict", {},

@@ -12,8 +12,8 @@ measurements under quadric decimation showed to matter (``docs/robust.md`` has t
   ``spoa``'s SNR;
 * shorter intervals and a lower detection threshold, and detection statistics that read every
   threshold (``statistic``);
-* optionally a resolution-independent operator (``operator="heat"``, :mod:`meshmark.operators.heat`)
-  with corrections against the marked mesh's own reading (``refresh``).
+* a resolution-independent operator (``operator="cotan"``, :mod:`meshmark.operators.cotan`, by
+  default), with corrections against the marked mesh's own reading (``refresh``).
 
 Every :class:`~meshmark.schemes.spoa.SPOA` parameter is accepted.
 """
@@ -70,9 +70,14 @@ _DETECTION_ONLY = ("b", "statistic", "thresholds")
 
 #: defaults per embedding: ``scale`` at its measured best, ``cut`` at the paper's values
 DEFAULTS = {
-    "scale": {"t_deg": 0.7, "b": 0.3, "snr_db": "spoa"},
-    "cut": {"t_deg": 1.4, "b": 0.6, "snr_db": None},
+    "scale": {"t_deg": 0.5, "eps_deg": 0.5, "b": 0.3, "operator": "cotan", "snr_db": "spoa",
+              "statistic": "tail-contrast", "refresh": 10},
+    "cut": {"t_deg": 1.4, "eps_deg": 0.7, "b": 0.6, "operator": "mean", "snr_db": None, "statistic": "tail",
+            "refresh": 0},
 }
+
+#: ``thresholds`` by default, per statistic (one threshold reads ``tail-contrast`` as well as four)
+STATISTIC_THRESHOLDS = {"tail-mean": DEFAULT_THRESHOLDS, "tail-contrast": (0.4,)}
 
 
 def _energy_along(before: np.ndarray, step: np.ndarray) -> tuple[float, float, float]:
@@ -100,6 +105,8 @@ def _solve_side(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarr
     import scipy.sparse as sp
     from scipy.sparse.linalg import LinearOperator, gmres, spsolve
 
+    if hasattr(op, "solve_side"):  # the operator knows its own system (cotan: symmetric)
+        return op.solve_side(side, change)
     if op.radial_weights_t is not None:
         W = op.radial_weights_t.T.tocsr()
         return spsolve((sp.identity(side.size, format="csr") - W[side][:, side]).tocsc(), change)
@@ -135,12 +142,17 @@ class SpoaRobust(SPOA):
         spread over every vertex of that side, in one linear solve of
         ``(I − W)_SS Δr_S = −strength · d_r,S`` (so that the new ``d_r`` of every vertex of
         the side is exactly ``(1 − strength)·d_r``, neighbours' moves included).  Needs a
-        linear operator (``mean``, ``knn``, ``ball-mean``).  ``"cut"`` is the paper's rule
-        (G1/G2).
-    t_deg, b : float
-        As in :class:`~meshmark.schemes.spoa.SPOA`.  Defaults: ``t_deg = 0.7``, ``b = 0.3``
-        with ``"scale"`` (measured best, ``docs/robust.md``; with scaling ``b`` is only
-        the detection threshold), the paper's 1.4 and 0.6 with ``"cut"``.
+        linear operator (``cotan``, ``mean``, ``knn``, ``heat``).  ``"cut"`` is the paper's
+        rule (G1/G2).
+    t_deg, eps_deg, b : float
+        As in :class:`~meshmark.schemes.spoa.SPOA`.  Defaults: ``t_deg = 0.5``,
+        ``eps_deg = 0.5``, ``b = 0.3`` with ``"scale"`` (measured best, ``docs/robust.md``;
+        with scaling ``b`` is only the threshold of ``statistic="tail"``), the paper's 1.4,
+        0.7 and 0.6 with ``"cut"``.
+    operator : str
+        As in :class:`~meshmark.schemes.spoa.SPOA`.  Default ``"cotan"`` with ``"scale"``
+        (:mod:`meshmark.operators.cotan`: ``d_r`` as the surface Laplacian of ``r``, which a
+        decimated mesh measures alike), the paper's ring-1 ``"mean"`` with ``"cut"``.
     strength : float in (0, 1]
         ``"scale"`` only: the share of each ``d_r`` removed (1 flattens the side); used when
         ``snr_db`` is None, and then the default for ``snr_db`` (if ``strength`` is given).
@@ -170,7 +182,8 @@ class SpoaRobust(SPOA):
         mean SNR difference to the faithful scheme (at the amount without margin), so that
         the mean of other keys is no lower with about 98 % confidence.
     statistic : {"tail", "tail-mean", "tail-contrast"}
-        What detection scores.  ``"tail"`` (default): the paper's ``D_w``, the mean tail
+        What detection scores; ``"tail-contrast"`` with ``"scale"``, ``"tail"`` with ``"cut"``
+        by default.  ``"tail"``: the paper's ``D_w``, the mean tail
         share beyond ``b·σ`` (eq 26–27; lower = more marked).  ``"tail-mean"`` (beyond the
         paper): the mean of ``D_w`` over the thresholds ``b`` in ``thresholds`` (lower = more
         marked).  The scale embedding shrinks the whole labelled side, so the shares beyond
@@ -185,17 +198,17 @@ class SpoaRobust(SPOA):
         moves both tails of an interval alike cancels.
     thresholds : sequence of float
         ``statistic="tail-mean"`` or ``"tail-contrast"`` only: the values of ``b`` averaged,
-        each in (0, 10];
-        default :data:`DEFAULT_THRESHOLDS`.
+        each in (0, 10]; default :data:`DEFAULT_THRESHOLDS` with ``"tail-mean"``, 0.4 alone
+        with ``"tail-contrast"``.
     refresh : int, 0..10
         ``"scale"`` only (beyond the paper): after shrinking the labelled sides against the
         original's operator, correct them up to this many times against the operator and
         frame of the mesh so marked, towards the same goal (``(1 − strength)·d_r`` of the
         original), stopping where the ``snr_db`` target is spent (the last correction in
         part; the report counts the corrections made).  For operators whose weights move
-        with the vertices (``heat``: its cotangent weights and areas), which a marked mesh
-        otherwise reads with other weights than the embedding used; 0 (default) for the
-        ring-1 mean, whose weights are counts.
+        with the vertices (``cotan`` and ``heat``: cotangent weights and areas), which a marked
+        mesh otherwise reads with other weights than the embedding used.  Default 10 with
+        ``"scale"``, 0 with ``"cut"``; 0 suits the ring-1 mean, whose weights are counts.
     **params
         Every other :class:`~meshmark.schemes.spoa.SPOA` parameter.
 
@@ -204,7 +217,7 @@ class SpoaRobust(SPOA):
     >>> from meshmark import data
     >>> scheme = SpoaRobust()
     >>> scheme.params["embedding"], scheme.params["t_deg"], scheme.params["snr_db"]
-    ('scale', 0.7, 'spoa')
+    ('scale', 0.5, 'spoa')
     >>> marked, report = SpoaRobust(snr_db=50.0).embed(data.load("bunny-small"), "k-0123456789")
     >>> round(report.snr_db, 6)
     50.0
@@ -213,11 +226,14 @@ class SpoaRobust(SPOA):
     """
 
     PARAMETERS = (
-        replace(SPOA.PARAMETERS[0], default=DEPENDS, default_text="0.7 with embedding=scale, 1.4 with cut"),
+        replace(SPOA.PARAMETERS[0], default=DEPENDS, default_text="0.5 with embedding=scale, 1.4 with cut"),
         replace(SPOA.PARAMETERS[1], default=DEPENDS, default_text="0.3 with embedding=scale, 0.6 with cut",
-                meaning="tail threshold b·σ: what detection counts (eq 26), and with embedding=cut what is "
-                "moved (eq 17-20)"),
-        *SPOA.PARAMETERS[2:8],
+                meaning="tail threshold b·σ: what statistic=tail counts (eq 26), and with embedding=cut what "
+                "is moved (eq 17-20)"),
+        replace(SPOA.PARAMETERS[2], default=DEPENDS, default_text="0.5 with embedding=scale, 0.7 with cut"),
+        replace(SPOA.PARAMETERS[3], default=DEPENDS,
+                default_text="cotan with embedding=scale, mean with cut"),
+        *SPOA.PARAMETERS[4:8],
         replace(FRAME, default="area"),
         MIN_EIGENGAP,
         Param("embedding", "str", "scale", "scale: shrink the whole labelled side of each interval's d_r in "
@@ -228,29 +244,34 @@ class SpoaRobust(SPOA):
               "the paper's spoa's SNR on this mesh with this key; spoa-mesh: its mean over keys; none: use "
               "strength",
               unit="dB", also=(None, *SNR_MATCHES), default_text="'spoa' (none when strength is given)"),
-        Param("statistic", "str", "tail", "what detection scores: tail (the paper's D_w, eq 26-27), "
+        Param("statistic", "str", DEPENDS, "what detection scores: tail (the paper's D_w, eq 26-27), "
               "tail-mean (its mean over thresholds), tail-contrast (less the opposite tails)",
-              choices=STATISTICS),
+              choices=STATISTICS, default_text="tail-contrast with embedding=scale, tail with cut"),
         Param("thresholds", "floats", DEPENDS, "statistic tail-mean or tail-contrast only: the values of b "
               "averaged", low=0, high=10, open_low=True,
               default_text=",".join(f"{b:g}" for b in DEFAULT_THRESHOLDS)
-              + " with tail-mean or tail-contrast"),
-        Param("refresh", "int", 0, "scale only: corrections against the marked mesh's own operator and frame "
-              "(for heat, whose weights move with the vertices)", low=0, high=10),
+              + " with tail-mean, 0.4 with tail-contrast"),
+        Param("refresh", "int", DEPENDS, "scale only: corrections against the marked mesh's own operator and "
+              "frame (for cotan and heat, whose weights move with the vertices)", low=0, high=10,
+              default_text="10 with embedding=scale, 0 with cut"),
         Param("snr_margin_db", "float", 0.0, "snr_db=spoa-mesh only: aim the reference keys' mean SNR this "
               "many dB above the paper's spoa; auto: two standard errors", unit="dB", low=0, high=10,
               also=("auto",)),
     )
-    SURVIVES = "as spoa, and decimation to 50 % on the Bunny, the Dino and the Horse"
-    COSTS = "the paper's spoa's SNR on the same mesh and key (one extra embedding per key)"
+    SURVIVES = ("similarity, reordering, lossless and float32 files, decimation to 70 % (quadric edge "
+                "collapse) on the four shipped meshes, light noise and quantisation less well than spoa; "
+                "not cropping")
+    COSTS = ("the paper's spoa's SNR on the same mesh and key; an embedding about 10x spoa's time "
+             "(0.2-0.3 s on the Bunny)")
     STRONGER = "a lower snr_db or a strength nearer 1 makes it stronger"
 
     def __init__(self, **params: Any) -> None:
         p = self.check_params(params)
-        embedding, statistic = p["embedding"], p["statistic"]
+        embedding = p["embedding"]
         defaults = DEFAULTS[embedding]
-        for name in ("t_deg", "b"):
+        for name in ("t_deg", "eps_deg", "b", "operator", "statistic", "refresh"):
             p.setdefault(name, defaults[name])
+        statistic = p["statistic"]
         self._init_spoa(p)
         if "snr_db" in params:
             snr_db = p["snr_db"]
@@ -269,7 +290,7 @@ class SpoaRobust(SPOA):
             refresh=p["refresh"],
         )
         if statistic in MULTI_THRESHOLD:
-            self._params["thresholds"] = p.get("thresholds", DEFAULT_THRESHOLDS)
+            self._params["thresholds"] = p.get("thresholds", STATISTIC_THRESHOLDS[statistic])
         elif "thresholds" in params:
             raise self.param_error(f"thresholds applies only to statistic='tail-mean' or 'tail-contrast', "
                                    f"got thresholds = {show(p['thresholds'])} with statistic={statistic!r}")
