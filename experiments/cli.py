@@ -14,163 +14,40 @@ variable, in that order of precedence.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import shlex
 import sys
 import textwrap
-from collections.abc import Callable
-from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 from meshmark.errors import MeshmarkError
 
-from .serialise import jsonable
-
-KEY_HELP = (
-    "watermark key. Prefer --key-file PATH or the MESHMARK_KEY environment variable: "
-    "--key is visible in shell history and process lists"
+from .cli_common import (
+    EMBED_DESCRIPTION,
+    KEY_FILE_HELP,
+    KEY_HELP,
+    KEYGEN_DESCRIPTION,
+    _check_output,
+    _emit,
+    _key_text,
+    _limits,
+    _load_mesh,
+    _lossy,
+    _parse_params,
+    _read_key,
+    _save_verified,
+    _scheme,
+    _written_lines,
 )
-KEY_FILE_HELP = (
-    "a key file made by meshmark keygen (it gives the scheme and its parameters too), or a file whose "
-    "first line is the key"
+from .cli_tools import (
+    cmd_attack,
+    cmd_attacks,
+    cmd_config_schema,
+    cmd_drift,
+    cmd_info,
+    cmd_operators,
+    cmd_plot,
+    cmd_run,
+    cmd_schemes,
 )
-
-
-KEYGEN_DESCRIPTION = (
-    "Write a new key file OUTPUT (JSON, mode 0600, never overwritten): a 256-bit secret from the secrets "
-    "module, the scheme and every parameter resolved to its value, the meshmark version and the key's "
-    "fingerprint."
-)
-EMBED_DESCRIPTION = (
-    "Watermark INPUT into OUTPUT (float64). The mark is detected in the mesh to be written, with the same "
-    "key and settings at the default p_fa, before anything is written: if it is not found, nothing is "
-    "written and the command exits 2. Written in the input's format, OUTPUT is the input file with only "
-    "the positions changed (texture coordinates, materials, colours, properties, polygons as given)."
-)
-
-
-class UsageError(MeshmarkError):
-    """Bad command-line usage."""
-
-
-def _parse_params(items: list[str] | None) -> dict[str, Any]:
-    """``--param NAME=VALUE`` items (:func:`meshmark.params.parse_assignments`)."""
-    from meshmark.params import parse_assignments
-
-    return parse_assignments(items)
-
-
-def _read_key(args: argparse.Namespace):
-    """The key: ``--key`` text, a :class:`meshmark.Key` read from ``--key-file``, or ``MESHMARK_KEY``."""
-    if getattr(args, "key", None):
-        return args.key
-    if getattr(args, "key_file", None):
-        from meshmark.keys import Key
-
-        return Key.load(args.key_file)
-    env = os.environ.get("MESHMARK_KEY")
-    if env:
-        return env
-    raise UsageError("no key given: use --key-file PATH (make one with meshmark keygen), the MESHMARK_KEY "
-                     "variable, or --key KEY")
-
-
-def _flag_text(name: str, value: Any) -> str:
-    """A setting as the command line gives it, for messages."""
-    from meshmark.params import show
-
-    if name == "scheme":
-        return f"--scheme {value}"
-    text = show(value)
-    return f"--param {name}={text.strip(chr(39))}"
-
-
-def _key_text(key) -> str:
-    """The key as reports name it: its fingerprint (never the secret) and where it came from."""
-    from meshmark.keys import Key, key_fingerprint
-
-    if isinstance(key, Key):
-        where = f" (key file {key.path})" if key.path else ""
-        return f"key {key.fingerprint}{where}"
-    return f"key {key_fingerprint(key)}"
-
-
-def _limits(args: argparse.Namespace):
-    from meshmark.limits import Limits
-
-    overrides = {
-        name: getattr(args, name)
-        for name in ("max_vertices", "max_faces", "max_bytes", "detect_seconds")
-        if getattr(args, name, None) is not None
-    }
-    return Limits.from_env(**overrides)
-
-
-def _load_mesh(path: str, args: argparse.Namespace | None = None):
-    from meshmark import data
-    from meshmark.io import load
-
-    limits = _limits(args) if args is not None else None
-    if not Path(path).exists() and path in data.names():
-        return data.load(path, limits=limits)
-    return load(path, limits=limits)
-
-
-def _check_output(inp: str, out: str) -> None:
-    src, dst = Path(inp), Path(out)
-    if dst.exists() and src.exists() and os.path.samefile(src, dst):
-        raise UsageError(f"{out}: the output would overwrite the input; choose another path")
-    if dst.resolve() == src.resolve():
-        raise UsageError(f"{out}: the output would overwrite the input; choose another path")
-
-
-def _scheme(args: argparse.Namespace, key, *, detecting: bool = False):
-    """The scheme of ``--scheme`` and ``--param``, or of the key file (a disagreeing flag is an error)."""
-    from meshmark.keys import resolve_scheme
-
-    return resolve_scheme(key, args.scheme, _parse_params(args.param), detecting=detecting,
-                          given_text=_flag_text)
-
-
-def _emit(args: argparse.Namespace, payload: dict, lines: list[str]) -> None:
-    if getattr(args, "json", False):
-        print(json.dumps(payload, default=jsonable))
-    else:
-        print("\n".join(lines))
-
-
-def _lossy(path: str) -> bool:
-    """Whether a mesh written to ``path`` loses the float64 coordinates (STL, glTF/GLB)."""
-    return Path(path).name.lower().endswith((".stl", ".glb", ".gltf"))
-
-
-def _save_verified(marked, path: str, verify: Callable[[Any], None], allow_lossy: bool,
-                   **options: Any) -> list[str]:
-    """Save ``marked`` to ``path`` once ``verify`` has accepted the mesh as the file will hold it.
-
-    A lossless file holds the mesh bit for bit, so the mesh itself is verified, then written. A
-    lossy one (``--allow-lossy``) is written to a hidden name beside ``path``, read back, verified,
-    and only then renamed into place; if verification fails, nothing is left.
-    """
-    from meshmark.io import load, save
-
-    if not (allow_lossy and _lossy(path)):
-        verify(marked)
-        return save(marked, path, allow_lossy=allow_lossy, **options)
-    import secrets
-
-    target = Path(path)
-    temporary = target.with_name(f".meshmark-{secrets.token_hex(6)}-{target.name}")
-    try:
-        warnings = save(marked, temporary, allow_lossy=True, **options)
-        verify(load(temporary))
-        os.replace(temporary, target)
-    finally:
-        temporary.unlink(missing_ok=True)
-    return [w.replace(str(temporary), path) for w in warnings]
 
 
 def cmd_embed(args: argparse.Namespace) -> int:
@@ -223,16 +100,6 @@ def cmd_embed(args: argparse.Namespace) -> int:
     _emit(args, payload, lines)
     return 0
 
-
-def _written_lines(source: str, written: dict) -> list[str]:
-    """What passed through from the input file, and what became of its normals."""
-    lines = [f"kept from {source}: {'; '.join(written['kept'])}"] if written.get("kept") else []
-    if written.get("normals") == "turned":
-        lines.append(f"normals: {written['normals_turned']} turned with the surface where it moved, the "
-                     "others as read (--keep-normals writes all as read)")
-    elif written.get("normals") == "kept":
-        lines.append("normals: written as read (--keep-normals)")
-    return lines
 
 
 def _verdict_text(z: float, threshold: float, detected: bool) -> str:
@@ -320,222 +187,6 @@ def cmd_keygen(args: argparse.Namespace) -> int:
     _emit(args, payload, lines)
     return 0
 
-
-def cmd_schemes(args: argparse.Namespace) -> int:
-    from meshmark.schemes import describe_scheme, scheme_names
-    from meshmark.schemes.base import scheme_class
-
-    if args.name:
-        cls = scheme_class(args.name)
-        payload = {"name": args.name, "summary": cls.summary(), "survives": cls.SURVIVES, "costs": cls.COSTS,
-                   "parameters": [p.row() for p in cls.parameter_specs().values()]}
-        _emit(args, payload, [describe_scheme(args.name)])
-        return 0
-    rows = []
-    for name in scheme_names():
-        cls = scheme_class(name)
-        rows.append({"name": name, "summary": cls.summary(), "survives": cls.SURVIVES, "costs": cls.COSTS})
-    width = max(len(r["name"]) for r in rows)
-    lines = [f"{r['name']:<{width}}  survives {r['survives'] or '(not stated)'}; "
-             f"costs {r['costs'] or '(not stated)'}" for r in rows]
-    lines.append("meshmark schemes NAME lists a scheme's parameters")
-    _emit(args, {"schemes": rows}, lines)
-    return 0
-
-
-def cmd_attacks(args: argparse.Namespace) -> int:
-    import attacks
-
-    if args.name:
-        info = attacks.attack_info(args.name)
-        payload = {"name": info.name, "summary": info.summary, "level": info.valid_levels_text(),
-                   "levels": list(info.levels), "randomised": info.randomised,
-                   "keeps_vertex_order": info.keeps_vertex_order,
-                   "parameters": [p.row() for p in info.specs.values()]}
-        _emit(args, payload, [info.describe()])
-        return 0
-    infos = [attacks.attack_info(name) for name in attacks.attack_names()]
-    rows = [{"name": i.name, "summary": i.summary, "level": i.valid_levels_text()} for i in infos]
-    width = max(len(r["name"]) for r in rows)
-    lines = [f"{r['name']:<{width}}  {r['summary']} Level: {r['level']}." for r in rows]
-    lines.append("meshmark attacks NAME lists an attack's level and parameters; chain them with "
-                 "meshmark attack IN OUT --attack NAME:LEVEL --attack ...")
-    _emit(args, {"attacks": rows}, lines)
-    return 0
-
-
-def cmd_info(args: argparse.Namespace) -> int:
-    from scipy.sparse.csgraph import connected_components
-
-    from meshmark.frame import canonical_frame
-    from meshmark.geometry import edge_face_counts, vertex_adjacency
-
-    mesh = _load_mesh(args.input, args)
-    V, F = mesh.vertices, mesh.faces
-    counts = edge_face_counts(F, mesh.n_vertices)
-    adjacency = vertex_adjacency(F, mesh.n_vertices)
-    n_comp, _ = connected_components(adjacency, directed=False)
-    isolated = int(np.sum(np.diff(adjacency.indptr) == 0))
-    payload: dict[str, Any] = {
-        "input": args.input,
-        "vertices": mesh.n_vertices,
-        "faces": mesh.n_faces,
-        "bbox_min": V.min(axis=0).tolist(),
-        "bbox_max": V.max(axis=0).tolist(),
-        "bbox_diagonal": float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))),
-        "boundary_edges": int(np.sum(counts == 1)),
-        "nonmanifold_edges": int(np.sum(counts > 2)),
-        "watertight": bool(counts.size and np.all(counts == 2)),
-        "components": int(n_comp - isolated),
-        "isolated_vertices": isolated,
-        "notes": list(mesh.notes),
-    }
-    for kind in ("vertex", "area"):
-        try:
-            frame = canonical_frame(V, F, kind=kind, min_eigengap=0.0, name=mesh.name)
-            payload[f"frame_{kind}"] = {
-                "centre": frame.centre.tolist(),
-                "eigenvalues": frame.eigenvalues.tolist(),
-                "eigengap": frame.eigengap,
-                "principal_axis": frame.principal_axis.tolist(),
-            }
-        except MeshmarkError as exc:
-            payload[f"frame_{kind}"] = {"error": str(exc)}
-    lines = [f"{k}: {v}" for k, v in payload.items()]
-    _emit(args, payload, lines)
-    return 0
-
-
-def _levels(text: str) -> list[float]:
-    try:
-        levels = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise UsageError(f"--levels {text!r}: give comma-separated numbers, e.g. 0.1,0.3,0.5") from None
-    if not levels or not all(0.0 <= x < 1.0 for x in levels):
-        raise UsageError(f"--levels {text!r}: decimation levels are shares of vertices removed, in [0, 1)")
-    return levels
-
-
-def cmd_drift(args: argparse.Namespace) -> int:
-    from experiments.drift import drift_markdown, frame_drift
-
-    levels = _levels(args.levels)
-    kinds = [k.strip() for k in args.frames.split(",") if k.strip()]
-    tables = []
-    for name in args.meshes:
-        mesh = _load_mesh(name, args)
-        tables.append(frame_drift(mesh, levels, kinds, seed=args.seed, label=name))
-    import pandas as pd
-
-    table = pd.concat(tables, ignore_index=True)
-    if args.csv:
-        from experiments.runner import write_atomic
-
-        write_atomic(table, Path(args.csv), csv=True)
-    payload = {"rows": table.to_dict(orient="records")}
-    _emit(args, payload, [drift_markdown(table)])
-    return 0
-
-
-def _attack_steps(args: argparse.Namespace, params: dict[str, Any]) -> list[Any]:
-    """The chain of ``--attack NAME[:LEVEL]`` (``--level`` for a single attack given without one)."""
-    import attacks
-
-    if args.level is not None and len(args.attack) != 1:
-        raise UsageError("--level applies to a single --attack; give each attack of a chain its level as "
-                         "--attack NAME:LEVEL")
-    steps: list[Any] = []
-    for spec in args.attack:
-        name, level = attacks.parse_attack_spec(spec)
-        if args.level is not None:
-            _, given = attacks.parse_attack_spec(f"{name}:{args.level}")
-            if ":" in spec and given != level:
-                raise UsageError(f"--attack {spec} gives level {level} and --level gives {args.level}; give "
-                                 f"the level once (--attack {name}:{args.level}, or --attack {name} --level "
-                                 f"{args.level})")
-            level = given
-        steps.append((name, level))
-    if params:
-        if len(steps) != 1:
-            raise UsageError("--param applies to a single --attack; give one attack or no params")
-        steps = [(steps[0][0], steps[0][1], params)]
-    return steps
-
-
-def cmd_attack(args: argparse.Namespace) -> int:
-    import attacks
-    from meshmark.io import check_target, save
-
-    _check_output(args.input, args.output)
-    steps = _attack_steps(args, _parse_params(args.param))
-    check_target(args.output, allow_lossy=args.allow_lossy)  # before any work
-    mesh = _load_mesh(args.input, args)
-    out, facts = attacks.apply_chain(mesh, steps, seed=args.seed)
-    written: dict = {}
-    warnings = save(out, args.output, allow_lossy=args.allow_lossy, details=written)
-    payload = {"output": args.output, "facts": facts, "warnings": warnings, "written": written}
-    lines = [f"wrote {args.output} ({out.n_vertices} vertices, {out.n_faces} faces)",
-             *_written_lines(args.input, written)]
-    for f in facts:
-        lines.append("  " + ", ".join(f"{k}={v}" for k, v in f.items() if not isinstance(v, dict)))
-    lines += [f"warning: {w}" for w in warnings]
-    _emit(args, payload, lines)
-    return 0
-
-
-def cmd_operators(args: argparse.Namespace) -> int:
-    from experiments.operators import operator_table, to_markdown
-    from experiments.runner import _write_text_atomic, write_atomic
-
-    table = operator_table(args.meshes, args.operators.split(","), keys=args.keys)
-    markdown = to_markdown(table)
-    if args.linearisation:
-        from experiments.operators import linearisation_markdown, linearisation_table
-
-        markdown += "\n" + linearisation_markdown(linearisation_table(args.meshes, keys=args.keys))
-    if args.survivors:
-        from experiments.operators import survivor_markdown, survivor_table
-
-        markdown += "\n" + survivor_markdown(survivor_table(args.meshes))
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_atomic(table, out / "table.csv", csv=True)
-        _write_text_atomic(markdown, out / "table.md")
-    _emit(args, {"rows": table.to_dict(orient="records")}, [markdown.rstrip()])
-    return 0
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    from experiments.runner import RunInterrupted, run
-
-    try:
-        run(
-            args.config, keys=args.keys, workers=args.workers, executor=args.executor,
-            address=args.address, out_dir=args.out, figures=not args.no_figures,
-        )
-    except RunInterrupted as exc:  # Ctrl-C: every finished task is saved
-        command = shlex.join(["meshmark", *args.argv])
-        print(f"meshmark: interrupted: {exc}; the same command resumes where this run stopped: {command}",
-              file=sys.stderr)
-        return 130
-    return 0
-
-
-def cmd_plot(args: argparse.Namespace) -> int:
-    from experiments.plots import parse_formats, redraw
-
-    formats = parse_formats(args.format)
-    for path in redraw(args.results_dir, formats=formats, composite=args.composite):
-        print(f"wrote {path}")
-    return 0
-
-
-def cmd_config_schema(args: argparse.Namespace) -> int:
-    from experiments.config import config_schema
-
-    print(json.dumps(config_schema(), indent=2, ensure_ascii=False))
-    return 0
 
 
 class _Parser(argparse.ArgumentParser):

@@ -84,3 +84,18 @@ def test_readme_config_is_valid(tmp_path):
     path.write_text(code)
     resolved = resolve_config(path)
     assert resolved.config.name == "my-sweep" and len(resolved.schemes) == 3  # a reading is a setting
+
+
+def test_the_house_rules_of_the_tree_hold():
+    """No module over 600 lines, at most 10 configs, each run by a make target or named in the
+    README, and a README of at most 300 lines."""
+    root = ROOT
+    long = {str(p.relative_to(root)): n for package in ("meshmark", "attacks", "experiments")
+            for p in (root / package).rglob("*.py") if (n := len(p.read_text().splitlines())) > 600}
+    assert not long, long
+    assert len((root / "README.md").read_text().splitlines()) <= 300
+    configs = sorted((root / "configs").glob("*.yaml"))
+    assert len(configs) <= 10
+    used = (root / "Makefile").read_text() + (root / "README.md").read_text()
+    assert [c.name for c in configs if c.name not in used] == []
+    assert all(c.read_text().startswith("# ") for c in configs)  # a one-line header comment

@@ -23,7 +23,8 @@ from .npz import _parse_npz
 from .obj import _obj_layout, _parse_obj
 from .off import _off_layout, _parse_off
 from .parse import _check_count, _check_expansion, _FileProblem, _format_of, _one_line
-from .ply import _PLY_HEADER_SEARCH, _parse_ply, _parse_ply_header, _ply_layout
+from .ply import _PLY_HEADER_SEARCH, _parse_ply, _parse_ply_header
+from .ply_source import _ply_layout
 from .source import SourceFile
 from .stl import _parse_stl
 

@@ -20,7 +20,7 @@ from .gltf import _write_gltf, _write_gltf_source
 from .obj import _write_obj_source
 from .off import _write_off_source
 from .parse import _format_of
-from .ply import _write_ply_source
+from .ply_source import _write_ply_source
 from .source import NORMAL_MODES
 from .stl import _STL_RECORD
 

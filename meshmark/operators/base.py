@@ -44,6 +44,14 @@ if TYPE_CHECKING:  # imported where used: a detection with the ring-1 mean needs
 _OPERATORS: dict[str, type[NeighbourhoodOperator]] = {}
 
 
+def check_length_share(operator: str, scale: object) -> float:
+    """``scale`` of a surface operator (a length as a share of √(surface area)), checked: a number
+    in (0, 1]; else a :class:`ConfigError` naming the operator."""
+    if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not 0 < scale <= 1:
+        raise ConfigError(f"{operator} operator: scale must be a number in (0, 1], got {scale!r}")
+    return float(scale)
+
+
 def register_operator(name: str) -> Callable[[type], type]:
     """Class decorator: make an operator available to :func:`build_operator` by name."""
     return class_registrar(_OPERATORS, name)

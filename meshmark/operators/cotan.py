@@ -37,9 +37,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import ConfigError, InsufficientVerticesError
+from ..errors import InsufficientVerticesError
 from ..params import param
-from .base import NeighbourhoodOperator, _radii, register_operator
+from .base import NeighbourhoodOperator, _radii, check_length_share, register_operator
 
 if TYPE_CHECKING:
     import scipy.sparse as sp
@@ -99,14 +99,11 @@ def cotangent_weights(vertices: np.ndarray, faces: np.ndarray, corner_edge: np.n
 
 @register_operator("cotan")
 class CotanOperator(NeighbourhoodOperator):
-    """``H = r − τ M⁻¹ L r`` for ``τ = (scale·√A)²`` (see the module notes).
+    """One explicit heat step, ``H = r − τ M⁻¹ L r`` with ``τ = (scale·√A)²`` (module notes).
 
-    Parameters
-    ----------
-    vertices, faces : the mesh (a triangle mesh: the operator needs faces)
-    scale : float
-        Length of the step as a share of √(surface area), in (0, 1]; default 0.002.  Only
-        ``H``'s distance from ``r`` depends on it, not detection.
+    ``vertices`` and ``faces`` are a triangle mesh (faces are needed).  ``scale``, in (0, 1]
+    (default 0.002), is the step's length as a share of √(surface area); it sets how far ``H``
+    lies from ``r``, not what detection reads.
     """
 
     PARAMETERS = (param("scale", "float", "step length as a share of √(surface area); detection does "
@@ -115,8 +112,7 @@ class CotanOperator(NeighbourhoodOperator):
     local = False  # H of a vertex reads its own r
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, scale: float = 0.002) -> None:
-        if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not 0 < scale <= 1:
-            raise ConfigError(f"cotan operator: scale must be a number in (0, 1], got {scale!r}")
+        scale = check_length_share("cotan", scale)
         if faces.size == 0:
             raise InsufficientVerticesError("cotan operator: the mesh has no faces (a point cloud); use knn")
         n = vertices.shape[0]

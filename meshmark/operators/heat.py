@@ -28,10 +28,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from ..errors import ConfigError, InsufficientVerticesError
+from ..errors import InsufficientVerticesError
 from ..geometry import cotangent_laplacian, vertex_adjacency, vertex_areas
 from ..params import param
-from .base import NeighbourhoodOperator, _radii, register_operator
+from .base import NeighbourhoodOperator, _radii, check_length_share, register_operator
 
 
 @register_operator("heat")
@@ -60,8 +60,7 @@ class HeatOperator(NeighbourhoodOperator):
                         open_low=True),)
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, scale: float = 0.015) -> None:
-        if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not 0 < scale <= 1:
-            raise ConfigError(f"heat operator: scale must be a number in (0, 1], got {scale!r}")
+        scale = check_length_share("heat", scale)
         if faces.size == 0:
             raise InsufficientVerticesError("heat operator: the mesh has no faces (a point cloud); use knn")
         n = vertices.shape[0]

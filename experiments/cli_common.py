@@ -1,0 +1,167 @@
+"""What the ``meshmark`` commands share: key, mesh and parameter reading, output, usage errors."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from meshmark.errors import MeshmarkError
+
+from .serialise import jsonable
+
+KEY_HELP = (
+    "watermark key. Prefer --key-file PATH or the MESHMARK_KEY environment variable: "
+    "--key is visible in shell history and process lists"
+)
+KEY_FILE_HELP = (
+    "a key file made by meshmark keygen (it gives the scheme and its parameters too), or a file whose "
+    "first line is the key"
+)
+
+
+KEYGEN_DESCRIPTION = (
+    "Write a new key file OUTPUT (JSON, mode 0600, never overwritten): a 256-bit secret from the secrets "
+    "module, the scheme and every parameter resolved to its value, the meshmark version and the key's "
+    "fingerprint."
+)
+EMBED_DESCRIPTION = (
+    "Watermark INPUT into OUTPUT (float64). The mark is detected in the mesh to be written, with the same "
+    "key and settings at the default p_fa, before anything is written: if it is not found, nothing is "
+    "written and the command exits 2. Written in the input's format, OUTPUT is the input file with only "
+    "the positions changed (texture coordinates, materials, colours, properties, polygons as given)."
+)
+
+
+class UsageError(MeshmarkError):
+    """Bad command-line usage."""
+
+
+def _parse_params(items: list[str] | None) -> dict[str, Any]:
+    """``--param NAME=VALUE`` items (:func:`meshmark.params.parse_assignments`)."""
+    from meshmark.params import parse_assignments
+
+    return parse_assignments(items)
+
+
+def _read_key(args: argparse.Namespace):
+    """The key: ``--key`` text, a :class:`meshmark.Key` read from ``--key-file``, or ``MESHMARK_KEY``."""
+    if getattr(args, "key", None):
+        return args.key
+    if getattr(args, "key_file", None):
+        from meshmark.keys import Key
+
+        return Key.load(args.key_file)
+    env = os.environ.get("MESHMARK_KEY")
+    if env:
+        return env
+    raise UsageError("no key given: use --key-file PATH (make one with meshmark keygen), the MESHMARK_KEY "
+                     "variable, or --key KEY")
+
+
+def _flag_text(name: str, value: Any) -> str:
+    """A setting as the command line gives it, for messages."""
+    from meshmark.params import show
+
+    if name == "scheme":
+        return f"--scheme {value}"
+    text = show(value)
+    return f"--param {name}={text.strip(chr(39))}"
+
+
+def _key_text(key) -> str:
+    """The key as reports name it: its fingerprint (never the secret) and where it came from."""
+    from meshmark.keys import Key, key_fingerprint
+
+    if isinstance(key, Key):
+        where = f" (key file {key.path})" if key.path else ""
+        return f"key {key.fingerprint}{where}"
+    return f"key {key_fingerprint(key)}"
+
+
+def _limits(args: argparse.Namespace):
+    from meshmark.limits import Limits
+
+    overrides = {
+        name: getattr(args, name)
+        for name in ("max_vertices", "max_faces", "max_bytes", "detect_seconds")
+        if getattr(args, name, None) is not None
+    }
+    return Limits.from_env(**overrides)
+
+
+def _load_mesh(path: str, args: argparse.Namespace | None = None):
+    from meshmark import data
+    from meshmark.io import load
+
+    limits = _limits(args) if args is not None else None
+    if not Path(path).exists() and path in data.names():
+        return data.load(path, limits=limits)
+    return load(path, limits=limits)
+
+
+def _check_output(inp: str, out: str) -> None:
+    src, dst = Path(inp), Path(out)
+    if dst.exists() and src.exists() and os.path.samefile(src, dst):
+        raise UsageError(f"{out}: the output would overwrite the input; choose another path")
+    if dst.resolve() == src.resolve():
+        raise UsageError(f"{out}: the output would overwrite the input; choose another path")
+
+
+def _scheme(args: argparse.Namespace, key, *, detecting: bool = False):
+    """The scheme of ``--scheme`` and ``--param``, or of the key file (a disagreeing flag is an error)."""
+    from meshmark.keys import resolve_scheme
+
+    return resolve_scheme(key, args.scheme, _parse_params(args.param), detecting=detecting,
+                          given_text=_flag_text)
+
+
+def _emit(args: argparse.Namespace, payload: dict, lines: list[str]) -> None:
+    if getattr(args, "json", False):
+        print(json.dumps(payload, default=jsonable))
+    else:
+        print("\n".join(lines))
+
+
+def _lossy(path: str) -> bool:
+    """Whether a mesh written to ``path`` loses the float64 coordinates (STL, glTF/GLB)."""
+    return Path(path).name.lower().endswith((".stl", ".glb", ".gltf"))
+
+
+def _save_verified(marked, path: str, verify: Callable[[Any], None], allow_lossy: bool,
+                   **options: Any) -> list[str]:
+    """Save ``marked`` to ``path`` once ``verify`` has accepted the mesh as the file will hold it.
+
+    A lossless file holds the mesh bit for bit, so the mesh itself is verified, then written. A
+    lossy one (``--allow-lossy``) is written to a hidden name beside ``path``, read back, verified,
+    and only then renamed into place; if verification fails, nothing is left.
+    """
+    from meshmark.io import load, save
+
+    if not (allow_lossy and _lossy(path)):
+        verify(marked)
+        return save(marked, path, allow_lossy=allow_lossy, **options)
+    import secrets
+
+    target = Path(path)
+    temporary = target.with_name(f".meshmark-{secrets.token_hex(6)}-{target.name}")
+    try:
+        warnings = save(marked, temporary, allow_lossy=True, **options)
+        verify(load(temporary))
+        os.replace(temporary, target)
+    finally:
+        temporary.unlink(missing_ok=True)
+    return [w.replace(str(temporary), path) for w in warnings]
+
+def _written_lines(source: str, written: dict) -> list[str]:
+    """What passed through from the input file, and what became of its normals."""
+    lines = [f"kept from {source}: {'; '.join(written['kept'])}"] if written.get("kept") else []
+    if written.get("normals") == "turned":
+        lines.append(f"normals: {written['normals_turned']} turned with the surface where it moved, the "
+                     "others as read (--keep-normals writes all as read)")
+    elif written.get("normals") == "kept":
+        lines.append("normals: written as read (--keep-normals)")
+    return lines
