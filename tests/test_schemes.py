@@ -483,3 +483,15 @@ def test_tail_contrast_equals_the_per_interval_reading_and_detects(small_bunny):
 def test_tail_mean_thresholds_are_validated(params, message):
     with pytest.raises(ConfigError, match=message):
         get_scheme("spoa-robust", **params)
+
+
+def test_spoa_robust_says_when_a_mesh_is_small_for_it(small_bunny):
+    from meshmark.schemes.spoa_robust import SpoaRobust
+
+    _, small = get_scheme("spoa-robust", refresh=0).embed(small_bunny, "small-mesh-note-key")
+    assert small_bunny.n_vertices < SpoaRobust.SMALL_MESH_VERTICES
+    assert "spoa gives the stronger mark" in small.details["note"]
+    big = small_bunny.with_vertices(small_bunny.vertices)
+    scheme = get_scheme("spoa-robust", refresh=0)
+    scheme.SMALL_MESH_VERTICES = small_bunny.n_vertices  # as if the mesh were large enough
+    assert "note" not in scheme.embed(big, "small-mesh-note-key")[1].details

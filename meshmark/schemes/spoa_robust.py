@@ -263,7 +263,11 @@ class SpoaRobust(SPOA):
                 "not cropping")
     COSTS = ("the paper's spoa's SNR on the same mesh and key; an embedding about 10x spoa's time "
              "(0.2-0.3 s on the Bunny)")
-    STRONGER = "a lower snr_db or a strength nearer 1 makes it stronger"
+    STRONGER = ("a lower snr_db or a strength nearer 1 makes it stronger; on a mesh of a few thousand "
+                "vertices spoa gives the stronger mark")
+    #: below this many vertices the default separates keys less well than ``spoa`` without attack
+    #: (docs/robust.md, held-out meshes): the embedding's report says so
+    SMALL_MESH_VERTICES = 20_000
 
     def __init__(self, **params: Any) -> None:
         p = self.check_params(params)
@@ -511,6 +515,10 @@ class SpoaRobust(SPOA):
         }
         if margin is not None:
             details["snr_margin_db"] = margin
+        if mesh.n_vertices < self.SMALL_MESH_VERTICES:
+            details["note"] = (f"{mesh.n_vertices} vertices: below {self.SMALL_MESH_VERTICES} spoa-robust "
+                               "tells keys apart less surely than spoa; unless the mesh may be decimated, "
+                               "spoa gives the stronger mark")
         report = make_report(
             self, mesh, marked, iterations=1 + corrections, ratio=float(np.nanmean(per_interval)),
             converged=True, centre=frame.centre, details=details,
