@@ -5,7 +5,8 @@ built here so that the benchmark needs nothing outside the package.  SPOA's embe
 timed with its cut passes in numpy and compiled (numba; the same watermark bit for bit),
 and once in a new process as one CLI call makes it (``MESHMARK_COMPILED=auto``: numba
 and the cached kernel are loaded only for large meshes).  SPOA with the Bezier operator (eq 14)
-is timed beside the ring-1 mean (eq 11), and the ratios are printed.
+is timed beside the ring-1 mean (eq 11), and ``spoa-robust`` beside ``spoa``; the ratios are
+printed.
 Run: ``python benchmarks/bench_schemes.py [--repeat N] [--quick]``.
 """
 
@@ -128,6 +129,7 @@ def main() -> None:
             ("spoa numba", "spoa", {}, "always"),
             ("spoa eq14", "spoa", {"operator": "bezier"}, "always"),
             ("poa", "poa", {"n_marks": 300}, "never"),
+            ("spoa-robust", "spoa-robust", {}, "auto"),
         ):
             os.environ["MESHMARK_COMPILED"] = mode
 
@@ -149,7 +151,7 @@ def main() -> None:
             raw = median_time(
                 lambda i, m=marked: (s := fresh()).ratios(s.prepare(m), ["bench-key-0000"]), repeat
             )
-            n_ref = 256 if name == "spoa" else 64
+            n_ref = 64 if name == "poa" else 256
             calibrated = median_time(
                 lambda i, m=marked, n=n_ref: fresh().detect(m, "bench-key-0000", n_reference=n), repeat
             )
@@ -174,6 +176,13 @@ def main() -> None:
             print(f"eq 14 against eq 11 on {mesh.name} (same run, compiled passes both): embed "
                   f"{eq14[3] / eq11[3]:.1f}x cold, {eq14[4] / eq11[4]:.1f}x warm; "
                   f"detect {eq14[6] / eq11[6]:.1f}x")
+    for mesh in meshes:
+        spoa, robust = by.get((mesh.name, "spoa numpy")), by.get((mesh.name, "spoa-robust"))
+        if spoa and robust:
+            print(f"spoa-robust against spoa on {mesh.name} (same run): embed {robust[3] / spoa[3]:.1f}x "
+                  f"cold, "
+                  f"{robust[4] / spoa[4]:.1f}x warm; detect {robust[6] / spoa[6]:.1f}x, calibrated "
+                  f"{robust[7] / spoa[7]:.1f}x (target 2x)")
     embed_cli, detect_cli = command_line_times(meshmark.data.path("bunny"), min(args.repeat, 5))
     print(f"command line on the Bunny (a new process each, imports included): meshmark embed "
           f"{embed_cli:.2f} s (its own verification, a detection, included), meshmark detect "
