@@ -261,8 +261,8 @@ class SpoaRobust(SPOA):
     SURVIVES = ("similarity, reordering, lossless and float32 files, decimation to 70 % (quadric edge "
                 "collapse) on the four shipped meshes, light noise and quantisation less well than spoa; "
                 "not cropping")
-    COSTS = ("the paper's spoa's SNR on the same mesh and key; an embedding about 10x spoa's time "
-             "(0.2-0.3 s on the Bunny)")
+    COSTS = ("the paper's spoa's SNR on the same mesh and key; an embedding about 8x spoa's time "
+             "(0.15-0.2 s on the Bunny)")
     STRONGER = ("a lower snr_db or a strength nearer 1 makes it stronger; on a mesh of a few thousand "
                 "vertices spoa gives the stronger mark")
     #: below this many vertices the default separates keys less well than ``spoa`` without attack
