@@ -35,7 +35,7 @@ import pandas as pd
 from meshmark import roc
 from meshmark.errors import ConfigError
 
-from .tables import WRONG_KINDS, format_eer, format_gauss
+from .tables import WRONG_KINDS, format_eer, format_gauss, ratio_name
 
 FLOOR = 1e-12  # lower limit of the log axes
 FORMATS = ("pdf", "png")  # written by default
@@ -185,6 +185,13 @@ def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]
     return drawn
 
 
+def _score_what(name: str, block: pd.DataFrame) -> tuple[str, str]:
+    column, what = SCORES[name]
+    if name != "ratio":
+        return column, what
+    return column, what.replace("$D_w$", ratio_name(block, tex=True))
+
+
 @_styled
 def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMATS,
              composite: bool = False, has_z: bool | None = None) -> list[str]:
@@ -207,7 +214,7 @@ def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMA
             stem = f"roc-{_slug(mesh)}-{_slug(attack)}-{kind}"
             title = f"{mesh}, {attack}: {{}}\n$H_0$ = {kind}"
             for name in scores:
-                column, what = SCORES[name]
+                column, what = _score_what(name, block)
                 fig, ax = plt.subplots(figsize=(PANEL_SIZE[0], PANEL_SIZE[1] + 0.4))
                 _roc_panel(ax, grouped, kind, column, title.format(what), labels)
                 paths += _save(fig, out_dir / f"{stem}-{name}", formats)
@@ -215,7 +222,7 @@ def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMA
             if composite and len(scores) > 1:
                 fig, axes = plt.subplots(1, len(scores), figsize=(2 * PANEL_SIZE[0], PANEL_SIZE[1] + 0.4))
                 for ax, name in zip(axes, scores, strict=True):
-                    column, what = SCORES[name]
+                    column, what = _score_what(name, block)
                     _roc_panel(ax, grouped, kind, column, title.format(what), labels)
                 paths += _save(fig, out_dir / stem, formats)
                 plt.close(fig)
@@ -254,7 +261,7 @@ def draw_histograms(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] 
             first = part.iloc[0]
             ax.set_title(f"{first['setting']}\n{attack} {first['level']}" if settings_vary
                          else f"{attack} {first['level']}")
-            ax.set_xlabel("$D_w$ (paper ratio)")
+            ax.set_xlabel(ratio_name(part, tex=True))
             ax.set_ylabel("trials")
             ax.yaxis.set_major_locator(MaxNLocator(integer=True))
             ax.legend()
@@ -291,6 +298,7 @@ def eer_by_level_figure(table: pd.DataFrame):
 
     from .tables import compare_settings
 
+    score = ratio_name(table, tex=True)
     plt = _pyplot()
     eer, _ = compare_settings(table)
     settings = list(dict.fromkeys(table["setting"]))
@@ -321,7 +329,7 @@ def eer_by_level_figure(table: pd.DataFrame):
         ax.set_xticks(x, [str(level) for level in part["level"]])
         ax.set_title(attack)
         ax.set_xlabel("attack level")
-        ax.set_ylabel("Gaussian EER ($D_w$)")
+        ax.set_ylabel(f"Gaussian EER ({score})")
         ax.grid(True, which="major", alpha=0.3)
     handles = [Line2D([], [], color=colours[i % len(colours)], lw=1.0, label=setting)
                for i, setting in enumerate(settings)]

@@ -219,6 +219,8 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
         "P_fa emp: the share of wrong keys detected there. SNR: eq 30 as written; `×2` is twice "
         "eq 30, the scale the paper's figures appear to use."
     )
+    if ratio_name(table) == "score":
+        lines += ["", SCORE_NOTE]
     if paper:
         lines += ["", f"Paper: {PAPER_TABLES.get(paper, paper)} (another mesh; wrong-key kind not stated)."]
     settings_vary = table["setting"].nunique() > 1 if len(table) else False
@@ -233,6 +235,33 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
     return "\n".join(lines) + "\n"
 
 
+#: what a table or figure calls ``score`` where not every setting reads the paper's ``D_w``
+SCORE_NOTE = ("score: each setting's own detection statistic (the paper's D_w for poa and spoa, "
+              "spoa-robust's `statistic`, the key correlation of cho-1 and cho-2).")
+
+
+def ratio_name(frame: pd.DataFrame, tex: bool = False) -> str:
+    """What the ``ratio`` column of trials or a table is, for a label: ``D_w`` where every setting
+    reads the paper's ratio (``poa``, ``spoa`` and ``spoa-robust`` with ``statistic: tail``), else
+    ``score`` (``tail-contrast``, Cho's correlation, a plugin's own statistic); ``tex``: ``$D_w$``.
+
+    >>> import pandas as pd
+    >>> ratio_name(pd.DataFrame({"scheme": ["spoa"], "scheme_params": ['{"b": 0.6}']}), tex=True)
+    '$D_w$'
+    >>> robust = {"scheme": ["spoa-robust"], "scheme_params": ['{"statistic": "tail-contrast"}']}
+    >>> ratio_name(pd.DataFrame(robust))
+    'score'
+    """
+    paper = "scheme" in frame and "scheme_params" in frame
+    if paper:
+        for scheme, params in frame[["scheme", "scheme_params"]].drop_duplicates().itertuples(index=False):
+            statistic = json.loads(params).get("statistic", "tail") if isinstance(params, str) else "tail"
+            paper = paper and scheme in ("poa", "spoa", "spoa-robust") and statistic == "tail"
+    if not paper:
+        return "score"
+    return "$D_w$" if tex else "D_w"
+
+
 def _kind_table(table: pd.DataFrame, kind: str, short: str, settings_vary: bool, with_bits: bool,
                 paper: str | None) -> list[str]:
     """One mesh's rows against one wrong-key kind, as markdown lines."""
@@ -244,10 +273,11 @@ def _kind_table(table: pd.DataFrame, kind: str, short: str, settings_vary: bool,
     lines = ["", f"### H0 = {kind}: {what}", ""]
     with_decision = "pfr" in table and bool(np.isfinite(table["pfr"]).any())
     p_fa = _p_fa_text(table)
+    name = ratio_name(table)
     header = [*(["setting"] if settings_vary else []), "attack", "level", "n H1/H0 (missed: not scored)",
-              "EER emp (D_w)", "95% CI", "EER Gauss (D_w)", "EER emp (z)", "EER Gauss (z)",
+              f"EER emp ({name})", "95% CI", f"EER Gauss ({name})", "EER emp (z)", "EER Gauss (z)",
               *([f"P_fr at p_fa={p_fa}", "95% CI", "P_fa emp"] if with_decision else []),
-              "D_w H1 / H0", *(["BER H1 / H0"] if with_bits else []), "SNR eq30 dB", "SNR ×2 dB",
+              f"{name} H1 / H0", *(["BER H1 / H0"] if with_bits else []), "SNR eq30 dB", "SNR ×2 dB",
               "vertices"]
     if paper:
         header += ["paper EER", "paper SNR dB"]
@@ -359,8 +389,10 @@ def to_latex(table: pd.DataFrame, *, title: str = "") -> str:
         for kind, short in WRONG_KINDS.items():
             what = ("wrong keys on the attacked mesh marked with another key" if kind == "wrong-marked"
                     else "wrong keys on the attacked original")
-            head = [*(["setting"] if settings_vary else []), "attack", "level", r"EER$_\mathrm{emp}$ ($D_w$)",
-                    r"95\,\% CI", r"EER$_\mathrm{Gauss}$ ($D_w$)", r"EER$_\mathrm{Gauss}$ ($z$)",
+            name = ratio_name(rows, tex=True)
+            head = [*(["setting"] if settings_vary else []), "attack", "level",
+                    rf"EER$_\mathrm{{emp}}$ ({name})",
+                    r"95\,\% CI", rf"EER$_\mathrm{{Gauss}}$ ({name})", r"EER$_\mathrm{Gauss}$ ($z$)",
                     f"$P_{{fr}}$ at $p_{{fa}}={p_fa_tex.strip('$')}$", r"95\,\% CI", "SNR (dB)"]
             lines += ["", r"\begin{table}[t]", r"\centering",
                       f"\\caption{{{tex_escape(mesh)} ({vertices} vertices): $H_0$ = {what}}}",
@@ -469,9 +501,11 @@ def compare_markdown(table: pd.DataFrame, title: str = "") -> str:
     settings = list(dict.fromkeys(table["setting"]))
     lines = [f"# {title}" if title else "# Scheme comparison", ""]
     lines.append(
-        "Median over meshes of the Gaussian EER (eq 33) of `D_w`; `wo` = wrong keys on the attacked "
-        "original, `wm` = wrong keys on the attacked mesh marked with another key. Lower is better."
+        f"Median over meshes of the Gaussian EER (eq 33) of `{ratio_name(table)}`; `wo` = wrong keys on the "
+        "attacked original, `wm` = wrong keys on the attacked mesh marked with another key. Lower is better."
     )
+    if ratio_name(table) == "score":
+        lines += ["", SCORE_NOTE]
     lines += ["", "| attack | level | " + " | ".join(f"{s} wo / wm" for s in settings) + " |"]
     lines.append("|---|---|" + "---|" * len(settings))
     for _, row in eer.iterrows():

@@ -164,7 +164,7 @@ def test_eer_values_below_the_floor_are_drawn_as_bounds():
     table = pd.DataFrame({"mesh": "m", "setting": ["a", "b"] * 2, "attack": "x",
                           "level": ["0.1"] * 2 + ["0.3"] * 2, "eer_gauss_ratio_wo": [1e-30, 1e-3, 1e-5, 0.2],
                           "eer_gauss_ratio_wm": [0.1, 0.2, 0.3, 0.4], "snr_db": 60.0, "centred_snr_db": 50.0,
-                          "rms_displacement": 1e-4})
+                          "rms_displacement": 1e-4, "scheme": "spoa", "scheme_params": '{"b": 0.6}'})
     fig = plots.eer_by_level_figure(table)
     (ax,) = [a for a in fig.axes if a.get_visible()]
     floored = [line for line in ax.get_lines() if line.get_marker() == "v"]
@@ -173,6 +173,13 @@ def test_eer_values_below_the_floor_are_drawn_as_bounds():
     texts = [t.get_text() for t in fig.legends[0].get_texts()]
     assert any("drawn at the floor, a bound" in t for t in texts)
     assert ax.get_ylabel() == "Gaussian EER ($D_w$)"
+    plt.close(fig)
+    # a setting that does not read the paper's ratio: the axis says so
+    robust = ["spoa-robust", '{"statistic": "tail-contrast"}']
+    table.loc[table["setting"] == "b", ["scheme", "scheme_params"]] = robust
+    fig = plots.eer_by_level_figure(table)
+    (ax,) = [a for a in fig.axes if a.get_visible()]
+    assert ax.get_ylabel() == "Gaussian EER (score)"
     plt.close(fig)
 
 
@@ -185,3 +192,16 @@ def test_version_and_config_schema(capsys):
     assert schema["title"] == "meshmark experiment config" and "meshes" in schema["required"]
     detector = schema["$defs"]["DetectorSpec"]["properties"]
     assert detector["p_fa"]["default"] == 1e-6 and detector["n_reference"]["default"] == 64
+
+
+def test_tables_and_figures_name_the_score_where_it_is_not_the_papers_ratio(finished_run):
+    from experiments.tables import SCORE_NOTE, compare_markdown, to_latex, to_markdown
+
+    out, _ = finished_run
+    table = pd.read_csv(out / "table.csv")
+    assert "EER emp (D_w)" in to_markdown(table) and SCORE_NOTE not in to_markdown(table)
+    table["scheme"], table["scheme_params"] = "spoa-robust", '{"statistic": "tail-contrast"}'
+    markdown = to_markdown(table)
+    assert "| EER emp (score) | 95% CI | EER Gauss (score) |" in markdown and SCORE_NOTE in markdown
+    assert "D_w" not in markdown.split(SCORE_NOTE)[1]
+    assert r"EER$_\mathrm{emp}$ (score)" in to_latex(table) and "of `score`" in compare_markdown(table)
