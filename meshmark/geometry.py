@@ -4,6 +4,7 @@ schemes and the command line."""
 
 from __future__ import annotations
 
+import weakref
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -157,6 +158,76 @@ def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.bincount(faces.ravel(), weights=np.repeat(area, 3), minlength=vertices.shape[0])
 
 
+#: faces array id -> (weak reference to it, its edge pattern): the pattern depends on the faces
+#: only, and an operator is often built again on the same faces with moved vertices
+_EDGE_PATTERNS: dict[int, tuple[weakref.ref, tuple]] = {}
+
+
+def edge_pattern(faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(u, v, corner_edge)``: the undirected edges ``u < v`` and, for each face's edge opposite
+    its corner ``k`` (flattened face-major, ``3·F`` entries), the index of that edge.
+
+    Examples
+    --------
+    >>> u, v, corner_edge = edge_pattern(np.array([[0, 1, 2], [0, 2, 3]]), 4)
+    >>> u.tolist(), v.tolist(), corner_edge.tolist()
+    ([0, 0, 0, 1, 2], [1, 2, 3, 2, 3], [3, 1, 0, 4, 2, 1])
+    """
+    entry = _EDGE_PATTERNS.get(id(faces))
+    if entry is not None and entry[0]() is faces:
+        return entry[1]
+    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    first = F[:, [1, 2, 0]].ravel()  # the edge opposite corner k joins corners k+1 and k+2
+    second = F[:, [2, 0, 1]].ravel()
+    keys = np.minimum(first, second) * n + np.maximum(first, second)
+    order = np.argsort(keys, kind="stable")
+    ordered = keys[order]
+    new = np.concatenate(([True], ordered[1:] != ordered[:-1]))
+    corner_edge = np.empty(keys.size, dtype=np.int64)
+    corner_edge[order] = np.cumsum(new) - 1
+    edges = ordered[new]
+    pattern = (edges // n, edges % n, corner_edge)
+    if len(_EDGE_PATTERNS) > 64:
+        _EDGE_PATTERNS.clear()
+    try:
+        _EDGE_PATTERNS[id(faces)] = (weakref.ref(faces), pattern)
+    except TypeError:  # not weak-referenceable: not cached
+        pass
+    return pattern
+
+
+def cotangent_weights(vertices: np.ndarray, faces: np.ndarray, corner_edge: np.ndarray,
+                      n_edges: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per edge, ``(cot α + cot β) / 2`` over the angles opposite it (``−L[i, j]``; one angle on a
+    boundary edge, 0 for faces of zero area), and per face its area; edges and corners as
+    :func:`edge_pattern` gives them.
+
+    Examples
+    --------
+    >>> V, F = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]])
+    >>> u, v, corner_edge = edge_pattern(F, 3)
+    >>> weights, area = cotangent_weights(V, F, corner_edge, u.size)
+    >>> weights.round(3).tolist(), area.tolist()  # edge 0-1 faces the 45° angle at vertex 2
+    ([0.5, 0.5, 0.0], [0.5])
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    corners = [V[F[:, k]] for k in range(3)]
+    # the sides opposite corners 0, 1, 2, column by column (faster than (m, 3) broadcasting)
+    side = [[corners[(k + 2) % 3][:, c] - corners[(k + 1) % 3][:, c] for c in range(3)] for k in range(3)]
+    a, b = side[2], side[1]  # corner 0 sits between sides 2 (0→1) and 1 (2→0)
+    cross = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+    twice_area = np.sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2])
+    cot = np.empty((F.shape[0], 3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inverse = np.where(twice_area > 0, 1.0 / twice_area, 0.0)
+        for k in range(3):
+            # the angle at corner k lies between the two sides that meet there
+            p, q = side[(k + 1) % 3], side[(k + 2) % 3]
+            cot[:, k] = -(p[0] * q[0] + p[1] * q[1] + p[2] * q[2]) * inverse
+    return 0.5 * np.bincount(corner_edge, weights=cot.ravel(), minlength=n_edges), 0.5 * twice_area
+
+
 def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
     """The cotangent Laplacian ``L`` (positive semi-definite, rows sum to 0).
 
@@ -173,15 +244,8 @@ def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matri
     import scipy.sparse as sp
 
     n = vertices.shape[0]
-    rows, cols, weights = [], [], []
-    for k in range(3):
-        i, j, opposite = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
-        u, v = vertices[i] - vertices[opposite], vertices[j] - vertices[opposite]
-        twice_area = np.linalg.norm(np.cross(u, v), axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cot = np.where(twice_area > 0, np.einsum("ij,ij->i", u, v) / twice_area, 0.0)
-        rows += [i, j]
-        cols += [j, i]
-        weights += [0.5 * cot, 0.5 * cot]
-    off = sp.csr_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    u, v, corner_edge = edge_pattern(faces, n)
+    w, _ = cotangent_weights(vertices, faces, corner_edge, u.size)
+    off = sp.coo_matrix((np.concatenate((w, w)), (np.concatenate((u, v)), np.concatenate((v, u)))),
+                        shape=(n, n)).tocsr()
     return (sp.diags(np.asarray(off.sum(axis=1)).ravel()) - off).tocsr()

@@ -32,70 +32,17 @@ True
 
 from __future__ import annotations
 
-import weakref
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InsufficientVerticesError
+from ..geometry import cotangent_weights, edge_pattern
 from ..params import param
 from .base import NeighbourhoodOperator, _radii, check_length_share, register_operator
 
 if TYPE_CHECKING:
     import scipy.sparse as sp
-
-#: faces array id -> (weak reference to it, its edge pattern): the pattern depends on the faces
-#: only, and ``refresh`` builds the operator again on the same faces with moved vertices
-_PATTERNS: dict[int, tuple[weakref.ref, tuple]] = {}
-
-
-def _edge_pattern(faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(u, v, corner_edge)``: the undirected edges ``u < v`` and, for each face's edge opposite
-    its corner ``k`` (flattened face-major, ``3·F`` entries), the index of that edge."""
-    entry = _PATTERNS.get(id(faces))
-    if entry is not None and entry[0]() is faces:
-        return entry[1]
-    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    first = F[:, [1, 2, 0]].ravel()  # the edge opposite corner k joins corners k+1 and k+2
-    second = F[:, [2, 0, 1]].ravel()
-    keys = np.minimum(first, second) * n + np.maximum(first, second)
-    order = np.argsort(keys, kind="stable")
-    ordered = keys[order]
-    new = np.concatenate(([True], ordered[1:] != ordered[:-1]))
-    corner_edge = np.empty(keys.size, dtype=np.int64)
-    corner_edge[order] = np.cumsum(new) - 1
-    edges = ordered[new]
-    pattern = (edges // n, edges % n, corner_edge)
-    if len(_PATTERNS) > 64:
-        _PATTERNS.clear()
-    try:
-        _PATTERNS[id(faces)] = (weakref.ref(faces), pattern)
-    except TypeError:  # not weak-referenceable: not cached
-        pass
-    return pattern
-
-
-def cotangent_weights(vertices: np.ndarray, faces: np.ndarray, corner_edge: np.ndarray,
-                      n_edges: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per edge, ``(cot α + cot β) / 2`` over the angles opposite it (``−L[i, j]``; one angle on a
-    boundary edge, 0 for faces of zero area), and per face its area."""
-    V = np.asarray(vertices, dtype=np.float64)
-    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    corners = [V[F[:, k]] for k in range(3)]
-    # the sides opposite corners 0, 1, 2, column by column (faster than (m, 3) broadcasting)
-    side = [[corners[(k + 2) % 3][:, c] - corners[(k + 1) % 3][:, c] for c in range(3)] for k in range(3)]
-    a, b = side[2], side[1]  # corner 0 sits between sides 2 (0→1) and 1 (2→0)
-    cross = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-    twice_area = np.sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2])
-    cot = np.empty((F.shape[0], 3))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        inverse = np.where(twice_area > 0, 1.0 / twice_area, 0.0)
-        for k in range(3):
-            # the angle at corner k lies between the two sides that meet there
-            p, q = side[(k + 1) % 3], side[(k + 2) % 3]
-            cot[:, k] = -(p[0] * q[0] + p[1] * q[1] + p[2] * q[2]) * inverse
-    return 0.5 * np.bincount(corner_edge, weights=cot.ravel(), minlength=n_edges), 0.5 * twice_area
-
 
 @register_operator("cotan")
 class CotanOperator(NeighbourhoodOperator):
@@ -118,7 +65,7 @@ class CotanOperator(NeighbourhoodOperator):
         n = vertices.shape[0]
         self._n = n
         self.scale = float(scale)
-        self._u, self._v, corner_edge = _edge_pattern(faces, n)
+        self._u, self._v, corner_edge = edge_pattern(faces, n)
         self._w, face_area = cotangent_weights(vertices, faces, corner_edge, self._u.size)
         # one third of each face's area to each corner: the lumped mass
         mass = np.bincount(np.asarray(faces).ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=n)
@@ -128,6 +75,15 @@ class CotanOperator(NeighbourhoodOperator):
             self._coef = np.where(self.valid, self.tau / np.where(self.valid, mass, 1.0), np.nan)
         self._support: sp.csr_matrix | None = None
         self._weights_t: sp.csr_matrix | None = None
+        self._degree: np.ndarray | None = None
+
+    @property
+    def degree(self) -> np.ndarray:
+        """``L``'s diagonal: per vertex the sum of its edges' cotangent weights."""
+        if self._degree is None:
+            n, u, v, w = self._n, self._u, self._v, self._w
+            self._degree = np.bincount(u, weights=w, minlength=n) + np.bincount(v, weights=w, minlength=n)
+        return self._degree
 
     def laplacian_of(self, radii: np.ndarray) -> np.ndarray:
         """``L r``: per vertex ``Σ_j w_ij (r_i − r_j)`` over its edges."""
@@ -163,8 +119,7 @@ class CotanOperator(NeighbourhoodOperator):
 
             n, u, v, w = self._n, self._u, self._v, self._w
             coef = np.nan_to_num(self._coef)
-            degree = np.bincount(u, weights=w, minlength=n) + np.bincount(v, weights=w, minlength=n)
-            diagonal = 1.0 - coef * degree
+            diagonal = 1.0 - coef * self.degree
             diagonal[~self.valid] = 0.0
             index = np.arange(n)
             # W[i, j] = coef_i w_ij: listed as W.T, (column j, row i)
@@ -188,12 +143,10 @@ class CotanOperator(NeighbourhoodOperator):
         a, b = slot[self._u], slot[self._v]
         inner = (a >= 0) & (b >= 0)
         a, b, w = a[inner], b[inner], self._w[inner]
-        degree = np.bincount(self._u, weights=self._w, minlength=n) + np.bincount(
-            self._v, weights=self._w, minlength=n)
         index = np.arange(m)
         rows = np.concatenate((index, a, b))
         cols = np.concatenate((index, b, a))
-        data = np.concatenate((degree[side], -w, -w))
+        data = np.concatenate((self.degree[side], -w, -w))
         system = sp.csc_matrix((data, (rows, cols)), shape=(m, m))
         return spsolve(system, change / self._coef[side])
 
