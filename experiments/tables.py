@@ -499,12 +499,13 @@ def compare_markdown(table: pd.DataFrame, title: str = "") -> str:
     """Markdown of :func:`compare_settings`: the EER grid, then the distortion of each setting."""
     eer, distortion = compare_settings(table)
     settings = list(dict.fromkeys(table["setting"]))
+    name = ratio_name(table)
     lines = [f"# {title}" if title else "# Scheme comparison", ""]
     lines.append(
-        f"Median over meshes of the Gaussian EER (eq 33) of `{ratio_name(table)}`; `wo` = wrong keys on the "
+        f"Median over meshes of the Gaussian EER (eq 33) of `{name}`; `wo` = wrong keys on the "
         "attacked original, `wm` = wrong keys on the attacked mesh marked with another key. Lower is better."
     )
-    if ratio_name(table) == "score":
+    if name == "score":
         lines += ["", SCORE_NOTE]
     lines += ["", "| attack | level | " + " | ".join(f"{s} wo / wm" for s in settings) + " |"]
     lines.append("|---|---|" + "---|" * len(settings))
