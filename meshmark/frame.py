@@ -129,7 +129,8 @@ def _area_moments(V: np.ndarray, faces: np.ndarray, name: str) -> tuple[np.ndarr
     ``V``: per face of area ``w`` and corners ``a, b, c`` (``s = a + b + c``), the centroid
     ``s/3`` and the second moment ``w (a aᵀ + b bᵀ + c cᵀ + s sᵀ) / 12``, summed column by column
     (2.6× faster than the (m, 3) products on the Bunny)."""
-    corners = [[np.ascontiguousarray(V[:, k])[faces[:, j]] for j in range(3)] for k in range(3)]
+    columns = [np.ascontiguousarray(V[:, k]) for k in range(3)]
+    corners = [[column[faces[:, j]] for j in range(3)] for column in columns]
     e1 = [c[1] - c[0] for c in corners]
     e2 = [c[2] - c[0] for c in corners]
     cx = e1[1] * e2[2] - e1[2] * e2[1]
