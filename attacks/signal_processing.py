@@ -6,8 +6,9 @@ the eq-30 SNR of the attack itself.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
 
 from meshmark.errors import ConfigError
 from meshmark.mesh import Mesh
@@ -20,6 +21,9 @@ from .base import (
     register_attack,
     require_faces,
 )
+
+if TYPE_CHECKING:  # imported where used: a sweep's parent checks these attacks without scipy.sparse
+    import scipy.sparse as sp
 
 # ------------------------------------------------------------------------------ noise
 
@@ -135,6 +139,8 @@ def uniform_laplacian(n_vertices: int, faces: np.ndarray) -> sp.csr_matrix:
     >>> L.toarray()[0].tolist()
     [-1.0, 0.5, 0.5]
     """
+    import scipy.sparse as sp
+
     edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     rows = np.concatenate([edges[:, 0], edges[:, 1]])
     cols = np.concatenate([edges[:, 1], edges[:, 0]])

@@ -8,9 +8,9 @@ their ratio.
 
 ``--kill-at F`` measures resumption instead: a run (by default the Bunny, 100 + 100 keys,
 0/10/20 % decimation, 2 workers) is timed uninterrupted, then started again in a new process and
-killed with SIGKILL after ``F`` of that time, and resumed; the script prints how long the
-resumed run took against the uninterrupted one, and whether its rows equal the uninterrupted
-run's, row for row.
+killed with SIGKILL after ``F`` of that time (and again, once ``F`` of its tasks have written their
+shards), and resumed; the script prints how long each resumed run took against the uninterrupted
+one, and whether its rows equal the uninterrupted run's, row for row.
 
 Run: ``python benchmarks/bench_sweep.py [--config configs/table2.yaml] [--keys N] [--workers W]``
 or ``python benchmarks/bench_sweep.py --kill-at 0.5``.
@@ -119,24 +119,33 @@ def killed_and_resumed(kill_at: float, keys: int | None = None) -> None:
         config = Path(tmp) / "bench-kill.yaml"
         n = keys or 100
         config.write_text(KILL_CONFIG.replace("correct: 100, wrong: 100", f"correct: {n}, wrong: {n}"))
-        clean, killed = Path(tmp) / "clean", Path(tmp) / "killed"
+        clean = Path(tmp) / "clean"
         started = time.perf_counter()
         subprocess.run(_run_command(config, clean), env=env, check=True, capture_output=True)
         whole = time.perf_counter() - started
-        child = subprocess.Popen(_run_command(config, killed), env=env, stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL, start_new_session=True)
-        time.sleep(kill_at * whole)
-        os.killpg(child.pid, signal.SIGKILL)  # the run and its workers, no cleanup at all
-        child.wait()
-        shards = len(list((killed / "shards").glob("*.parquet")))
-        started = time.perf_counter()
-        subprocess.run(_run_command(config, killed), env=env, check=True, capture_output=True)
-        resumed = time.perf_counter() - started
-        same = compare_trials(pd.read_parquet(clean / "trials.parquet"),
-                              pd.read_parquet(killed / "trials.parquet"))
-    print(f"uninterrupted run (Bunny, {n} + {n} keys, 0/10/20 %, 2 workers): {whole:.1f} s wall; killed at "
-          f"{kill_at:.0%} ({shards} shards kept), resumed in {resumed:.1f} s = {resumed / whole:.2f} of the "
-          f"uninterrupted run (target {RESUME_TARGET:.2f}); rows equal to the uninterrupted run's: {same}")
+        n_tasks = len(list((clean / "shards").glob("*.parquet")))
+        print(f"uninterrupted run (Bunny, {n} + {n} keys, 0/10/20 %, 2 workers, {n_tasks} tasks): "
+              f"{whole:.1f} s wall")
+        for when in ("time", "tasks"):  # killed at that share of the run's time, or of its tasks done
+            out = Path(tmp) / f"killed-{when}"
+            child = subprocess.Popen(_run_command(config, out), env=env, stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL, start_new_session=True)
+            if when == "time":
+                time.sleep(kill_at * whole)
+            else:
+                while len(list((out / "shards").glob("*.parquet"))) < kill_at * n_tasks:
+                    time.sleep(0.02)
+            os.killpg(child.pid, signal.SIGKILL)  # the run and its workers, no cleanup at all
+            child.wait()
+            shards = len(list((out / "shards").glob("*.parquet")))
+            started = time.perf_counter()
+            subprocess.run(_run_command(config, out), env=env, check=True, capture_output=True)
+            resumed = time.perf_counter() - started
+            same = compare_trials(pd.read_parquet(clean / "trials.parquet"),
+                                  pd.read_parquet(out / "trials.parquet"))
+            print(f"killed at {kill_at:.0%} of its {when} ({shards} shards kept): resumed in "
+                  f"{resumed:.1f} s = {resumed / whole:.2f} of the uninterrupted run (target "
+                  f"{RESUME_TARGET:.2f}); rows equal to the uninterrupted run's: {same}")
 
 
 def main() -> None:

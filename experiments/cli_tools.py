@@ -125,7 +125,7 @@ def cmd_drift(args: argparse.Namespace) -> int:
 
     table = pd.concat(tables, ignore_index=True)
     if args.csv:
-        from experiments.runner import write_atomic
+        from experiments.store import write_atomic
 
         write_atomic(table, Path(args.csv), csv=True)
     payload = {"rows": table.to_dict(orient="records")}
@@ -181,7 +181,7 @@ def cmd_attack(args: argparse.Namespace) -> int:
 
 def cmd_operators(args: argparse.Namespace) -> int:
     from experiments.operators import operator_table, to_markdown
-    from experiments.runner import _write_text_atomic, write_atomic
+    from experiments.store import write_atomic, write_text_atomic
 
     table = operator_table(args.meshes, args.operators.split(","), keys=args.keys)
     markdown = to_markdown(table)
@@ -197,7 +197,7 @@ def cmd_operators(args: argparse.Namespace) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         write_atomic(table, out / "table.csv", csv=True)
-        _write_text_atomic(markdown, out / "table.md")
+        write_text_atomic(markdown, out / "table.md")
     _emit(args, {"rows": table.to_dict(orient="records")}, [markdown.rstrip()])
     return 0
 

@@ -321,12 +321,15 @@ def resolve_attack(spec: AttackSpec) -> ResolvedAttack:
     )
 
 
-def _check_meshes(paths: list[str]) -> None:
+def _check_meshes(paths: list[str], shipped: list[bool]) -> None:
     """Load every mesh file (the loader checks it: format, counts, NaN, indices), so that a bad
-    one fails the config's validation, not a task."""
+    one fails the config's validation, not a task.  The package's own meshes are known good
+    (the test suite loads each) and are not read again."""
     from meshmark.io import load
 
-    for index, mesh_path in enumerate(paths):
+    for index, (mesh_path, known) in enumerate(zip(paths, shipped, strict=True)):
+        if known:
+            continue
         try:
             load(mesh_path)
         except MeshmarkError as exc:
@@ -378,7 +381,7 @@ def resolve_config(
             paths.append(mesh_path)
         shipped = [spec in data.names() for spec in config.meshes]
         if check_meshes:
-            _check_meshes(paths)
+            _check_meshes(paths, shipped)
         if len(set(paths)) != len(paths):
             raise ConfigError("meshes: the same mesh is listed twice")
         if len(set(labels)) != len(labels):

@@ -54,13 +54,57 @@ def _serial(function: Callable, tasks: Sequence[Any]) -> Iterator[tuple[Any, Any
         yield task, function(task)
 
 
-def _local(function: Callable, tasks: Sequence[Any], workers: int) -> Iterator[tuple[Any, Any]]:
+def _local(function: Callable, tasks: Sequence[Any], workers: int,
+           pool: ProcessPoolExecutor | None = None) -> Iterator[tuple[Any, Any]]:
+    if pool is not None:
+        yield from _local_pool(function, tasks, workers, pool)
+        return
+    with local_pool(min(workers, max(1, len(tasks)))) as started:
+        yield from _local_pool(function, tasks, workers, started)
+
+
+@contextlib.contextmanager
+def local_pool(workers: int, warm_up: Callable[[], None] | None = None) -> Iterator[ProcessPoolExecutor]:
+    """Start ``workers`` spawned worker processes now, ahead of their tasks.
+
+    A run starts its pool before it checks its config and meshes, so that the workers' start
+    (a new interpreter each, and ``warm_up``, which imports the task code's modules) overlaps
+    the parent's checks instead of following them.  The pool is shut down when the block ends.
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes.
+    warm_up : callable, optional
+        A module-level function each worker calls as it starts (its errors are left to the
+        first task, which meets them again).
+    """
     context = multiprocessing.get_context("spawn")
-    # The pool spawns its workers lazily, on submit: keep the one-thread environment for
-    # the pool's whole life (measured: OpenBLAS threads of two workers competing for two
-    # cores made every decimation and detection about 2x slower).
+    # The one-thread environment is kept for the pool's whole life (measured: OpenBLAS threads
+    # of two workers competing for two cores made every decimation and detection about 2x slower).
     with _single_threaded_children():
-        yield from _local_pool(function, tasks, workers, context)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_start_worker,
+                                   initargs=(os.getpid(), warm_up))
+        finished = False
+        try:
+            for _ in range(workers):  # the executor spawns one process per submit while none is idle
+                pool.submit(os.getpid)
+            yield pool
+            finished = True
+        finally:
+            if not finished:
+                _stop_workers(pool)
+            # idle workers exit on their own while the caller goes on (the interpreter joins them
+            # at exit); a run's report need not wait for them
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _start_worker(parent: int, warm_up: Callable[[], None] | None) -> None:
+    """Worker initializer: :func:`_exit_with_parent`, then ``warm_up()``."""
+    _exit_with_parent(parent)
+    if warm_up is not None:
+        with contextlib.suppress(Exception):
+            warm_up()
 
 
 def _exit_with_parent(parent: int, interval: float = 1.0) -> None:
@@ -101,9 +145,8 @@ def _stop_workers(pool: ProcessPoolExecutor, grace: float = 0.5) -> None:
                 process.join(grace)
 
 
-def _local_pool(function: Callable, tasks: Sequence[Any], workers: int, context) -> Iterator[tuple[Any, Any]]:
-    pool = ProcessPoolExecutor(max_workers=min(workers, max(1, len(tasks))), mp_context=context,
-                               initializer=_exit_with_parent, initargs=(os.getpid(),))
+def _local_pool(function: Callable, tasks: Sequence[Any], workers: int,
+                pool: ProcessPoolExecutor) -> Iterator[tuple[Any, Any]]:
     finished = False
     try:
         # keep at most 2 tasks per worker in flight so an interruption loses little work
@@ -122,7 +165,7 @@ def _local_pool(function: Callable, tasks: Sequence[Any], workers: int, context)
     finally:
         if not finished:  # interrupted (Ctrl-C), a task failed, or the caller stopped reading: stop now
             _stop_workers(pool)
-        pool.shutdown(wait=finished, cancel_futures=True)
+            pool.shutdown(wait=False, cancel_futures=True)
 
 
 #: packages whose versions must match between the client and every dask worker (the rows depend
@@ -244,6 +287,7 @@ def run_tasks(
     address: str | None = None,
     files: dict[str, bytes] | None = None,
     log: Callable[[str], None] | None = print,
+    pool: ProcessPoolExecutor | None = None,
 ) -> Iterator[tuple[Any, Any]]:
     """Run ``function(task)`` for every task; yield ``(task, result)`` as each finishes.
 
@@ -264,6 +308,8 @@ def run_tasks(
         on the worker, so workers need no shared disk.
     log : callable, optional
         ``dask`` only: receives the line naming the cluster and its dashboard (default print).
+    pool : ProcessPoolExecutor, optional
+        ``local`` only: workers already started by :func:`local_pool` (the caller shuts them down).
 
     Raises
     ------
@@ -278,5 +324,5 @@ def run_tasks(
     if kind == "serial":
         return _serial(function, tasks)
     if kind == "local":
-        return _local(function, tasks, workers)
+        return _local(function, tasks, workers, pool)
     return _dask(function, tasks, workers, address, files, log)

@@ -37,6 +37,8 @@ Example
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import hashlib
 import json
 import math
@@ -44,21 +46,31 @@ import os
 import platform
 import socket
 import sys
+import threading
 import time
-from collections.abc import Iterable
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from meshmark.errors import ConfigError
 
-from . import tables
-from .config import ResolvedConfig, import_plugins, level_text, resolve_config, setting_label
-from .executors import EXECUTOR_KINDS, run_tasks
-from .trials import KINDS, TIME_COLUMNS, run_task
+from .config import ResolvedConfig, import_plugins, level_text, load_config, resolve_config, setting_label
+from .executors import EXECUTOR_KINDS, local_pool, run_tasks
+from .store import (
+    RunLock,
+    compare_trials,
+    import_shard_writer,
+    read_shard,
+    shard_path,
+    sorted_trials,
+    write_atomic,
+    write_text_atomic,
+)
+from .trials import run_task, warm_up
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: bump when a change in this harness changes the rows of a task (invalidates old shards)
 HARNESS_VERSION = 3  # 2: rows carry ``bit_error_rate``; 3: ``detected`` and ``p_fa``
@@ -69,7 +81,6 @@ TASKS_PER_WORKER = 24
 #: at most this many attacked meshes per task: a large run gets more tasks, not longer ones
 WORK_PER_TASK = 120
 PLAN_NAME = "plan.json"
-LOCK_NAME = ".lock"
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -79,82 +90,6 @@ class RunInterrupted(KeyboardInterrupt):
     def __init__(self, saved: int, total: int, shards: Path) -> None:
         super().__init__(f"{saved} of {total} tasks are saved in {shards}")
         self.saved, self.total, self.shards = saved, total, shards
-
-
-# ---- lock ------------------------------------------------------------------------------------
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-class RunLock:
-    """An exclusive lock on a results directory: a ``.lock`` file holding pid and host.
-
-    A lock left by a dead process on this host is taken over; a live one (or one from
-    another host, which cannot be checked) is refused with :class:`ConfigError`.
-    """
-
-    def __init__(self, directory: Path) -> None:
-        self.path = Path(directory) / LOCK_NAME
-        self.held = False
-
-    def acquire(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        me = {"pid": os.getpid(), "host": socket.gethostname(), "started": _now()}
-        for _ in range(3):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                owner = self._owner()
-                if owner is None:  # unreadable or half-written: wait for the writer once
-                    time.sleep(0.2)
-                    owner = self._owner()
-                if owner is not None and self._alive(owner):
-                    raise ConfigError(
-                        f"{self.path.parent}: another run (pid {owner.get('pid')} on "
-                        f"{owner.get('host')}, started {owner.get('started')}) is writing these "
-                        f"results; wait for it, or choose another out_dir"
-                    ) from None
-                self.path.unlink(missing_ok=True)  # stale: its process is gone
-                continue
-            with os.fdopen(fd, "w") as handle:
-                json.dump(me, handle)
-            self.held = True
-            return
-        raise ConfigError(f"{self.path}: could not take the results lock; remove the file")
-
-    def _owner(self) -> dict | None:
-        try:
-            owner = json.loads(self.path.read_text())
-            return owner if isinstance(owner, dict) else None
-        except (OSError, ValueError):
-            return None
-
-    @staticmethod
-    def _alive(owner: dict) -> bool:
-        pid = owner.get("pid")
-        if not isinstance(pid, int):
-            return False
-        if owner.get("host") != socket.gethostname():
-            return True  # cannot check another machine's processes
-        return _pid_alive(pid)
-
-    def release(self) -> None:
-        if self.held:
-            self.path.unlink(missing_ok=True)
-            self.held = False
-
-    def __enter__(self) -> RunLock:
-        self.acquire()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
 
 
 # ---- planning --------------------------------------------------------------------------------
@@ -293,7 +228,7 @@ def _resumable_plan(resolved: ResolvedConfig, shards_dir: Path, workers: int) ->
         done = sum(shard_path(shards_dir, t["id"]).is_file() for t in before)
         if done > sum(shard_path(shards_dir, t["id"]).is_file() for t in tasks):
             sizes, tasks = saved, before
-    _write_text_atomic(json.dumps({"sizes": sizes}), plan_file)
+    write_text_atomic(json.dumps({"sizes": sizes}), plan_file)
     return tasks
 
 
@@ -312,37 +247,6 @@ def _default_out_dir(name: str) -> Path:
             "an explicit output directory (--out)"
         )
     return out
-
-
-def shard_path(shards_dir: Path, task_id: str) -> Path:
-    return shards_dir / f"{task_id}.parquet"
-
-
-def write_atomic(frame: pd.DataFrame, path: Path, *, csv: bool = False) -> None:
-    """Write a DataFrame to ``path`` through a temp file and ``os.replace``."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    if csv:
-        frame.to_csv(tmp, index=False)
-    else:
-        frame.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
-
-
-def _write_text_atomic(text: str, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def _sorted_trials(frames: Iterable[pd.DataFrame]) -> pd.DataFrame:
-    trials = pd.concat(list(frames), ignore_index=True)
-    order = {kind: i for i, kind in enumerate(KINDS)}
-    trials["_kind_order"] = trials["key_kind"].map(order)
-    trials = trials.sort_values(
-        ["mesh_index", "setting_index", "attack_index", "level_index", "_kind_order", "key_index"],
-        kind="stable",
-    ).drop(columns="_kind_order")
-    return trials.reset_index(drop=True)
 
 
 # ---- run metadata ----------------------------------------------------------------------------
@@ -431,132 +335,191 @@ def run(
     """
     started = time.perf_counter()
     started_at = _now()
-    resolved = resolve_config(config_path, keys=keys)
-    config = resolved.config
+    with contextlib.ExitStack() as workers_stack:
+        # the local workers start first: their start overlaps the checks of the config and meshes
+        pool = _early_pool(workers_stack, config_path, executor, address, workers)
+        resolved = resolve_config(config_path, keys=keys)
+        config = resolved.config
+        kind = executor or ("dask" if address else config.executor.kind)
+        if kind not in EXECUTOR_KINDS:
+            raise ConfigError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTOR_KINDS)}")
+        n_workers = int(workers if workers is not None else config.executor.workers)
+        if n_workers < 1:
+            raise ConfigError(f"workers must be at least 1, got {n_workers}")
+        address = address or config.executor.address
+        out = Path(out_dir) if out_dir is not None else _default_out_dir(config.name)
+        with RunLock(out):
+            return _run_locked(config_path, resolved, kind, n_workers, address, out, pool, workers_stack,
+                               started=started, started_at=started_at, keys=keys, workers=workers,
+                               executor=executor, out_dir=out_dir, progress=progress, verbose=verbose,
+                               figures=figures)
+
+
+def _early_pool(stack: contextlib.ExitStack, config_path: str | Path, executor: str | None,
+                address: str | None, workers: int | None):
+    """Start the local worker pool of the config's executor now, or return None (another executor,
+    or a config that fails even its fields: :func:`resolve_config` then says why)."""
+    try:
+        config = load_config(config_path)
+    except ConfigError:
+        return None
     kind = executor or ("dask" if address else config.executor.kind)
-    if kind not in EXECUTOR_KINDS:
-        raise ConfigError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTOR_KINDS)}")
-    n_workers = int(workers if workers is not None else config.executor.workers)
-    if n_workers < 1:
-        raise ConfigError(f"workers must be at least 1, got {n_workers}")
-    address = address or config.executor.address
-    out = Path(out_dir) if out_dir is not None else _default_out_dir(config.name)
+    n_workers = workers if workers is not None else config.executor.workers
+    if kind != "local" or not isinstance(n_workers, int) or n_workers < 1:
+        return None
+    return stack.enter_context(local_pool(n_workers, functools.partial(
+        warm_up, compiled=_preload_kernels(config.keys.correct, n_workers))))
+
+
+#: a worker loads numba as it starts when it has at least this many correct keys to run: measured
+#: on the Bunny (eq 11), the kernels save ~7 ms an embedding and ~4 ms a detection, and the load
+#: costs ~0.6 s, so that a worker's 25 keys at three attack levels or more repay it
+PRELOAD_KEYS_PER_WORKER = 25
+
+
+def _preload_kernels(correct_keys: int, n_workers: int) -> bool:
+    """Whether the workers load numba at their start (the sweep is long enough to repay it)."""
+    from meshmark import compiled
+
+    try:
+        wanted = compiled.mode() != "never"
+    except ConfigError:
+        return False  # the first task reports the bad setting
+    return wanted and correct_keys >= PRELOAD_KEYS_PER_WORKER * n_workers and compiled.installed()
+
+
+def _run_locked(config_path, resolved: ResolvedConfig, kind: str, n_workers: int, address, out: Path,
+                pool, workers_stack: contextlib.ExitStack, *, started: float, started_at: str,
+                keys, workers, executor, out_dir, progress: bool, verbose: bool,
+                figures: bool) -> dict[str, Any]:
+    """:func:`run`'s work once the config is resolved and the results directory locked."""
+    config = resolved.config
     shards_dir = out / "shards"
+    shards_dir.mkdir(parents=True, exist_ok=True)
+    for stale in shards_dir.glob(".*.tmp"):  # half-written shards of a killed run
+        stale.unlink(missing_ok=True)
+    tasks = _resumable_plan(resolved, shards_dir, n_workers if kind != "serial" else 1)
+    planned = {task["id"] for task in tasks}
+    pending = [task for task in tasks if not shard_path(shards_dir, task["id"]).is_file()]
+    ignored = [p for p in shards_dir.glob("*.parquet") if p.stem not in planned]
+    timing = {"embed": 0.0, "attack": 0.0, "detect": 0.0}
+    written: dict[str, pd.DataFrame] = {}
+    import_plugins(config.plugins, config_path)
 
-    with RunLock(out):
-        shards_dir.mkdir(parents=True, exist_ok=True)
-        for stale in shards_dir.glob(".*.tmp"):  # half-written shards of a killed run
-            stale.unlink(missing_ok=True)
-        tasks = _resumable_plan(resolved, shards_dir, n_workers if kind != "serial" else 1)
-        planned = {task["id"] for task in tasks}
-        pending = [task for task in tasks if not shard_path(shards_dir, task["id"]).is_file()]
-        ignored = [p for p in shards_dir.glob("*.parquet") if p.stem not in planned]
-        timing = {"embed": 0.0, "attack": 0.0, "detect": 0.0}
-        import_plugins(config.plugins, config_path)
+    compute_start = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
 
-        compute_start = time.perf_counter()
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
+        bar = tqdm(total=len(tasks), initial=len(tasks) - len(pending), desc=config.name,
+                   unit="task", dynamic_ncols=True)
+    results = None
+    # the shards' writer is imported while the first tasks run, not once they are done
+    threading.Thread(target=import_shard_writer, name="import-pandas", daemon=True).start()
+    try:
+        files = None
+        if kind == "dask":  # file meshes go by content: workers need not share the disk
+            files = {path: Path(path).read_bytes() for path in
+                     dict.fromkeys(t["mesh_path"] for t in pending if not t["mesh_shipped"])}
+        results = run_tasks(run_task, pending, kind=kind, workers=n_workers, address=address,
+                            files=files, log=print if verbose else None, pool=pool)
+        for task, result in results:
+            import pandas as pd  # not before the tasks are sent: the workers start meanwhile
 
-            bar = tqdm(total=len(tasks), initial=len(tasks) - len(pending), desc=config.name,
-                       unit="task", dynamic_ncols=True)
-        results = None
-        try:
-            files = None
-            if kind == "dask":  # file meshes go by content: workers need not share the disk
-                files = {path: Path(path).read_bytes() for path in
-                         dict.fromkeys(t["mesh_path"] for t in pending if not t["mesh_shipped"])}
-            results = run_tasks(run_task, pending, kind=kind, workers=n_workers, address=address,
-                                files=files, log=print if verbose else None)
-            for task, result in results:
-                frame = pd.DataFrame(result["columns"])
-                write_atomic(frame, shard_path(shards_dir, task["id"]))
-                for part in ("embed", "attack", "detect"):
-                    if f"t_{part}" in frame:
-                        timing[part] += float(frame[f"t_{part}"].sum())
-                if bar is not None:
-                    bar.update(1)
-        except KeyboardInterrupt:
-            _close(results)  # stops the workers now
-            saved = sum(shard_path(shards_dir, task["id"]).is_file() for task in tasks)
-            raise RunInterrupted(saved, len(tasks), shards_dir) from None
-        finally:
-            _close(results)
+            frame = pd.DataFrame(result["columns"])
+            write_atomic(frame, shard_path(shards_dir, task["id"]))
+            written[task["id"]] = frame  # the report reads it from here, not back from its file
+            for part in ("embed", "attack", "detect"):
+                if f"t_{part}" in frame:
+                    timing[part] += float(frame[f"t_{part}"].sum())
             if bar is not None:
-                bar.close()
-        compute_wall = time.perf_counter() - compute_start
-        parallel = 1 if kind == "serial" else n_workers
-        timing["other"] = max(0.0, compute_wall * parallel - sum(timing.values())) if pending else 0.0
-        timing["compute_wall"] = compute_wall
+                bar.update(1)
+    except KeyboardInterrupt:
+        _close(results)  # stops the workers now
+        saved = sum(shard_path(shards_dir, task["id"]).is_file() for task in tasks)
+        raise RunInterrupted(saved, len(tasks), shards_dir) from None
+    finally:
+        _close(results)
+        workers_stack.close()  # the workers stop before the report, not after it
+        if bar is not None:
+            bar.close()
+    compute_wall = time.perf_counter() - compute_start
+    parallel = 1 if kind == "serial" else n_workers
+    timing["other"] = max(0.0, compute_wall * parallel - sum(timing.values())) if pending else 0.0
+    timing["compute_wall"] = compute_wall
 
-        report_start = time.perf_counter()
-        trials = _sorted_trials(pd.read_parquet(shard_path(shards_dir, t["id"])) for t in tasks)
-        write_atomic(trials, out / "trials.parquet")
-        write_atomic(trials, out / "trials.csv", csv=True)
-        table = tables.summarise(trials, paper=config.paper)
-        write_atomic(table, out / "table.csv", csv=True)
-        markdown = tables.to_markdown(table, title=f"{config.name}: EER per attack level",
-                                      paper=config.paper)
-        _write_text_atomic(markdown, out / "table.md")
-        _write_text_atomic(tables.to_latex(table, title=f"{config.name}: EER per attack level"),
-                           out / "table.tex")
-        if table["setting"].nunique() > 1:
-            _write_text_atomic(tables.compare_markdown(table, title=f"{config.name}: schemes compared"),
-                               out / "compare.md")
-        from .plots import draw_all
+    import pandas as pd
 
-        drawn = draw_all(trials, out / "figures", table,
-                         workers=min(parallel, os.cpu_count() or 1)) if figures else []
-        timing["report_wall"] = time.perf_counter() - report_start
-        timing["wall"] = time.perf_counter() - started
+    from . import tables
 
-        counts = trials.groupby("key_kind").size().to_dict()
-        summary = {
-            "name": config.name,
-            "config_path": str(config_path),
-            "out_dir": str(out),
-            "executor": {"kind": kind, "workers": n_workers, "address": address},
-            "n_tasks": len(tasks),
-            "n_tasks_run": len(pending),
-            "n_tasks_skipped": len(tasks) - len(pending),
-            "n_shards_ignored": len(ignored),
-            "n_rows": int(len(trials)),
-            "rows_by_kind": {k: int(v) for k, v in counts.items()},
-            "timing": timing,
-            "files": {
-                "trials": str(out / "trials.parquet"),
-                "trials_csv": str(out / "trials.csv"),
-                "table": str(out / "table.csv"),
-                "table_md": str(out / "table.md"),
-                "table_tex": str(out / "table.tex"),
-                "figures": drawn,
-                "run": str(out / "run.json"),
-            },
-        }
-        run_info = {
-            **{k: v for k, v in summary.items() if k != "files"},
-            "started": started_at,
-            "finished": _now(),
-            "config": config.model_dump(mode="json"),
-            "overrides": {"keys": keys, "workers": workers, "executor": executor,
-                          "address": address, "out_dir": None if out_dir is None else str(out_dir)},
-            "meshes": dict(zip(resolved.mesh_labels, resolved.mesh_paths, strict=True)),
-            "attacks": [a.model_dump() for a in resolved.attacks],
-            "seeds": {
-                "config_seed": config.keys.seed,
-                "correct_keys": f"correct-{config.keys.seed}-<i>, i < {config.keys.correct}",
-                "wrong_keys": f"wrong-{config.keys.seed}-<j>, j < {config.keys.wrong}",
-                "attack_seed": "sha256(seed, 'marked'|'original', key id, attack, level)[:4]",
-                "reference_keys": "meshmark.keys.reference_keys(n_reference)",
-            },
-            "harness_version": HARNESS_VERSION,
-            "versions": _versions(),
-            "machine": _machine(),
-            "files": {k: v for k, v in summary["files"].items() if k != "figures"},
-        }
-        _write_text_atomic(json.dumps(run_info, indent=2, default=str, allow_nan=True), out / "run.json")
-        summary["table"] = table.to_dict(orient="records")
+    report_start = time.perf_counter()
+    trials = sorted_trials(written.get(t["id"]) if t["id"] in written
+                            else read_shard(shard_path(shards_dir, t["id"])) for t in tasks)
+    write_atomic(trials, out / "trials.parquet")
+    write_atomic(trials, out / "trials.csv", csv=True)
+    table = tables.summarise(trials, paper=config.paper)
+    write_atomic(table, out / "table.csv", csv=True)
+    markdown = tables.to_markdown(table, title=f"{config.name}: EER per attack level",
+                                  paper=config.paper)
+    write_text_atomic(markdown, out / "table.md")
+    write_text_atomic(tables.to_latex(table, title=f"{config.name}: EER per attack level"),
+                       out / "table.tex")
+    if table["setting"].nunique() > 1:
+        write_text_atomic(tables.compare_markdown(table, title=f"{config.name}: schemes compared"),
+                           out / "compare.md")
+    from .plots import draw_all
+
+    drawn = draw_all(trials, out / "figures", table,
+                     workers=min(parallel, os.cpu_count() or 1)) if figures else []
+    timing["report_wall"] = time.perf_counter() - report_start
+    timing["wall"] = time.perf_counter() - started
+
+    counts = trials.groupby("key_kind").size().to_dict()
+    summary = {
+        "name": config.name,
+        "config_path": str(config_path),
+        "out_dir": str(out),
+        "executor": {"kind": kind, "workers": n_workers, "address": address},
+        "n_tasks": len(tasks),
+        "n_tasks_run": len(pending),
+        "n_tasks_skipped": len(tasks) - len(pending),
+        "n_shards_ignored": len(ignored),
+        "n_rows": int(len(trials)),
+        "rows_by_kind": {k: int(v) for k, v in counts.items()},
+        "timing": timing,
+        "files": {
+            "trials": str(out / "trials.parquet"),
+            "trials_csv": str(out / "trials.csv"),
+            "table": str(out / "table.csv"),
+            "table_md": str(out / "table.md"),
+            "table_tex": str(out / "table.tex"),
+            "figures": drawn,
+            "run": str(out / "run.json"),
+        },
+    }
+    run_info = {
+        **{k: v for k, v in summary.items() if k != "files"},
+        "started": started_at,
+        "finished": _now(),
+        "config": config.model_dump(mode="json"),
+        "overrides": {"keys": keys, "workers": workers, "executor": executor,
+                      "address": address, "out_dir": None if out_dir is None else str(out_dir)},
+        "meshes": dict(zip(resolved.mesh_labels, resolved.mesh_paths, strict=True)),
+        "attacks": [a.model_dump() for a in resolved.attacks],
+        "seeds": {
+            "config_seed": config.keys.seed,
+            "correct_keys": f"correct-{config.keys.seed}-<i>, i < {config.keys.correct}",
+            "wrong_keys": f"wrong-{config.keys.seed}-<j>, j < {config.keys.wrong}",
+            "attack_seed": "sha256(seed, 'marked'|'original', key id, attack, level)[:4]",
+            "reference_keys": "meshmark.keys.reference_keys(n_reference)",
+        },
+        "harness_version": HARNESS_VERSION,
+        "versions": _versions(),
+        "machine": _machine(),
+        "files": {k: v for k, v in summary["files"].items() if k != "figures"},
+    }
+    write_text_atomic(json.dumps(run_info, indent=2, default=str, allow_nan=True), out / "run.json")
+    summary["table"] = table.to_dict(orient="records")
 
     if verbose:
         print(markdown)
@@ -577,16 +540,6 @@ def _close(results: Any) -> None:
     close = getattr(results, "close", None)
     if close is not None:
         close()
-
-
-def compare_trials(a: pd.DataFrame, b: pd.DataFrame) -> bool:
-    """Whether two trial tables hold the same trials (times excluded)."""
-    drop = [c for c in TIME_COLUMNS if c in a.columns]
-    left = a.drop(columns=drop).reset_index(drop=True)
-    right = b.drop(columns=[c for c in TIME_COLUMNS if c in b.columns]).reset_index(drop=True)
-    if list(left.columns) != list(right.columns) or len(left) != len(right):
-        return False
-    return bool(left.equals(right))
 
 
 __all__ = ["RunInterrupted", "RunLock", "compare_trials", "granularity", "plan_tasks", "run", "setting_label"]

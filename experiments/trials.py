@@ -378,6 +378,24 @@ def run_original_task(task: dict) -> list[dict]:
     return rows
 
 
+def warm_up(compiled: bool = False) -> None:
+    """Import what every task needs (the schemes, the attacks and their libraries, sparse matrices,
+    the mesh reader) and, if ``compiled``, numba (:func:`meshmark.compiled.preload`): a local
+    worker calls this as it starts, while the run that started it is still checking its config,
+    so that its first task starts warm."""
+    import fast_simplification  # noqa: F401
+    import scipy.sparse  # noqa: F401
+
+    import attacks  # noqa: F401
+    import meshmark.io  # noqa: F401
+    import meshmark.schemes  # noqa: F401
+
+    if compiled:
+        from meshmark import compiled as kernels
+
+        kernels.preload()
+
+
 def run_task(task: dict) -> dict:
     """Entry point of a worker: run one task and return its rows as a column dict.
 

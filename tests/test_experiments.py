@@ -533,6 +533,56 @@ def test_local_workers_start_single_threaded(monkeypatch):
     assert "OPENBLAS_NUM_THREADS" not in os.environ  # and the parent's is restored
 
 
+def _warm_up_marker() -> None:
+    import xml.dom.minidom  # noqa: F401  (a module no task imports)
+
+
+def _has_module(name: str) -> bool:
+    return name in sys.modules
+
+
+def test_a_local_pool_starts_its_workers_at_once_and_warms_them():
+    from experiments.executors import local_pool, run_tasks
+
+    with local_pool(2, _warm_up_marker) as pool:
+        assert len(pool._processes) == 2  # spawned before any task was given
+        seen = [r for _, r in run_tasks(_has_module, ["xml.dom.minidom"] * 4, kind="local", workers=2,
+                                         pool=pool)]
+    assert seen == [True] * 4
+
+
+def test_sweep_workers_load_numba_at_their_start_only_for_long_sweeps(monkeypatch):
+    from experiments.runner import PRELOAD_KEYS_PER_WORKER, _preload_kernels
+    from meshmark import compiled
+
+    monkeypatch.setenv("MESHMARK_COMPILED", "auto")
+    long_enough = PRELOAD_KEYS_PER_WORKER * 2
+    assert _preload_kernels(long_enough, 2) is compiled.installed()
+    assert _preload_kernels(long_enough - 1, 2) is False
+    monkeypatch.setenv("MESHMARK_COMPILED", "never")
+    assert _preload_kernels(10 * long_enough, 2) is False
+    assert compiled.preload() is False
+    monkeypatch.setenv("MESHMARK_COMPILED", "sometimes")
+    assert _preload_kernels(long_enough, 2) is False  # the first task reports the bad setting
+
+
+def test_a_run_sends_its_tasks_before_importing_pandas_or_sparse_matrices():
+    """The parent's path to its first task: the config checked (shipped meshes are known good and
+    are not read), the tasks planned, with neither pandas nor scipy.sparse imported."""
+    script = textwrap.dedent("""
+        import sys
+        import meshmark.io
+        meshmark.io.load = None  # reading a mesh would fail
+        from experiments.config import resolve_config
+        from experiments.runner import plan_tasks
+        tasks = plan_tasks(resolve_config("configs/smoke.yaml"))
+        print(len(tasks), "pandas" in sys.modules, "scipy.sparse" in sys.modules)
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    n_tasks, pandas, sparse = out.stdout.split()
+    assert int(n_tasks) > 0 and (pandas, sparse) == ("False", "False")
+
+
 def _alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/status").read_text()

@@ -101,3 +101,21 @@ def available() -> bool:
             raise missing_extra("numba", "MESHMARK_COMPILED=always") from None
         return False
     return True
+
+
+def installed() -> bool:
+    """Whether numba is installed, without importing it."""
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
+
+
+def preload() -> bool:
+    """Load numba now, unless ``MESHMARK_COMPILED=never``: a process that knows it will run many
+    embeddings and detections (a sweep's worker) pays the load at its start instead of after
+    :data:`LOAD_SECONDS` of numpy work.  From then on ``auto`` runs the kernels as while numba
+    is loaded.  Returns whether numba is loaded."""
+    if mode() == "never":
+        return False
+    return available()
+
