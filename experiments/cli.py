@@ -67,7 +67,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
 
     def verify(stored) -> None:
         try:
-            scheme.verify(stored, secret, report)
+            scheme.verify(stored, secret, report, allow_weak=args.allow_weak)
         except EmbedVerificationError as exc:
             message = f"{args.output} was not written: {exc}"
             raise EmbedVerificationError(message, exc.report, exc.result) from None
@@ -310,6 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("output")
     p.add_argument("--keep-normals", action="store_true",
                    help="write the input's normals as read (default: turned with the surface where it moved)")
+    p.add_argument("--allow-weak", action="store_true", help="write a mark that is found but weaker than "
+                   "the scheme asks (spoa-robust: z below 15), which it refuses by default")
     output_args(p, verified=True)
     scheme_args(p)
     limit_args(p)

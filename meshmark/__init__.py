@@ -43,6 +43,7 @@ def embed(
     scheme: str | Scheme | None = None,
     *,
     verify: bool = True,
+    allow_weak: bool = False,
     **params: Any,
 ) -> tuple[Mesh, EmbedReport]:
     """Watermark ``mesh`` with ``key``, and check that the mark is then found.
@@ -60,6 +61,9 @@ def embed(
         Detect the mark in the marked mesh with the same key and settings at the default p_fa
         (1e-6) and raise :class:`~meshmark.errors.EmbedVerificationError` if it is not found
         (``report.score`` is the z-score reached).  False skips the check.
+    allow_weak : bool
+        Keep a mark that is found but weaker than its scheme asks (``spoa-robust``: z below 15,
+        see ``meshmark schemes spoa-robust``); by default the check refuses it.
     **params : scheme parameters (e.g. ``t_deg=1.4, b=0.6`` for SPOA; ``meshmark schemes NAME``).
 
     Returns
@@ -83,7 +87,7 @@ def embed(
     secret = canonical_key(key)
     marked, report = chosen.embed(mesh, secret)
     if verify:
-        chosen.verify(marked, secret, report)
+        chosen.verify(marked, secret, report, allow_weak=allow_weak)
     return marked, report
 
 

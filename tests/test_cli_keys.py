@@ -53,7 +53,9 @@ def robust(work) -> Path:
     """``robust.key`` from ``keygen --scheme spoa-robust``, and ``marked.ply``, the ellipsoid marked
     with it."""
     assert meshmark_cli("meshmark keygen robust.key --scheme spoa-robust", work).returncode == 0
-    out = meshmark_cli("meshmark embed ellipsoid.ply marked.ply --key-file robust.key", work)
+    # a random key: on this 10k-vertex ellipsoid about 1 in 7 reads below spoa-robust's WEAK_SCORE
+    # (found, but refused as weak), which is not what these tests are about
+    out = meshmark_cli("meshmark embed ellipsoid.ply marked.ply --key-file robust.key --allow-weak", work)
     assert out.returncode == 0, out.stderr
     return work / "robust.key"
 
@@ -248,6 +250,34 @@ def test_an_embedding_that_its_own_detection_does_not_find_writes_nothing_and_sa
                                         "--scheme spoa-robust --param strength=0.002", work))
     assert "not found in the marked mesh" in error and "z = " in error and "strength nearer 1" in error
     assert not list(work.glob("*weak*"))
+
+
+#: a key whose spoa-robust mark on Spot (2,930 vertices) is found, at z ~ 10, below WEAK_SCORE
+SPOT_WEAK_KEY = "weak-check-0"
+
+
+def test_a_mark_found_but_weaker_than_the_scheme_asks_is_refused_unless_allowed(work):
+    from meshmark.schemes.spoa_robust import SpoaRobust
+
+    command = f"meshmark embed spot weak.obj --key {SPOT_WEAK_KEY} --scheme spoa-robust"
+    error = one_line_error(meshmark_cli(command, work))
+    assert "weak.obj was not written: the mark is weak on this mesh: z = " in error
+    assert f"below the {SpoaRobust.WEAK_SCORE:g} that spoa-robust asks" in error and "--allow-weak" in error
+    assert "spoa gives the stronger mark" in error and not list(work.glob("*weak*"))
+    out = meshmark_cli(command + " --allow-weak --json", work)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["verified"] is True and report["threshold"] < report["score"] < SpoaRobust.WEAK_SCORE
+    # the API: the same refusal, and allow_weak
+    with pytest.raises(EmbedVerificationError, match="the mark is weak on this mesh"):
+        meshmark.embed(data.load("spot"), SPOT_WEAK_KEY, scheme="spoa-robust")
+    marked, report = meshmark.embed(data.load("spot"), SPOT_WEAK_KEY, scheme="spoa-robust", allow_weak=True)
+    assert report.verified and report.score < SpoaRobust.WEAK_SCORE
+    # spoa asks nothing beyond being found: the same key's spoa mark on Spot is written
+    assert meshmark_cli(f"meshmark embed spot s.obj --key {SPOT_WEAK_KEY}", work).returncode == 0
+    # and meshmark schemes says what spoa-robust refuses
+    described = meshmark_cli("meshmark schemes spoa-robust", work).stdout
+    assert f"refuses: a mark that its embedding finds below z = {SpoaRobust.WEAK_SCORE:g}" in described
 
 
 def test_the_embed_report_gives_the_z_score_reached(work):

@@ -63,7 +63,9 @@ def test_readme_shell_block_runs_verbatim(index, tmp_path):
 def test_readme_python_block_runs_verbatim(tmp_path):
     from meshmark import data
 
-    shutil.copy(data.path("bunny-small"), tmp_path / "model.off")
+    # the block generates a random spoa-robust key: on the Bunny no key of 60 read below z = 22, so
+    # the embedding never refuses it as weak (on the small Bunny 3 of 4 keys would be refused)
+    shutil.copy(data.path("bunny"), tmp_path / "model.off")
     (code,) = _blocks("python")
     setup = "import meshmark\nmeshmark.save(meshmark.load('model.off'), 'model.ply')\n"
     out = subprocess.run([sys.executable, "-c", setup + code], cwd=tmp_path, capture_output=True, text=True,

@@ -116,6 +116,9 @@ def describe_scheme(name: str) -> str:
         lines.append(f"  survives: {cls.SURVIVES}")
     if cls.COSTS:
         lines.append(f"  costs: {cls.COSTS}")
+    if cls.WEAK_SCORE is not None:
+        lines.append(f"  refuses: a mark that its embedding finds below z = {cls.WEAK_SCORE:g} against the "
+                     f"reference keys ({cls.WEAK_REASON}); embed --allow-weak writes it anyway")
     lines += ["", "parameters (--param NAME=VALUE on the command line, NAME: VALUE in a config, "
               "NAME=VALUE in Python):", table(cls.parameter_specs().values())]
     lines += cls.parameter_notes()
@@ -197,6 +200,10 @@ class Scheme(ABC):
     COSTS: ClassVar[str] = ""
     #: how to make the mark stronger, quoted when an embedding is not found by its own detection
     STRONGER: ClassVar[str] = ""
+    #: the z-score below which :meth:`verify` refuses a mark that is found as weak (None: any mark
+    #: that is found is kept), with the reason it gives
+    WEAK_SCORE: ClassVar[float | None] = None
+    WEAK_REASON: ClassVar[str] = ""
 
     #: a scheme's parameters as given (validated) in its constructor
     _params: dict
@@ -306,12 +313,14 @@ class Scheme(ABC):
         *,
         n_reference: int = DEFAULT_N_REFERENCE,
         p_fa: float = DEFAULT_P_FA,
+        allow_weak: bool = False,
     ) -> DetectionResult:
         """Detect ``key`` in ``marked`` (an embedding's result) with this scheme's settings.
 
         Fills ``report.score``, ``report.threshold`` and ``report.verified``; raises
         :class:`~meshmark.errors.EmbedVerificationError` (one line: why, and what to change) if
-        the mark is not found.
+        the mark is not found, or, for a scheme with a :attr:`WEAK_SCORE` and unless
+        ``allow_weak``, if it is found with a z-score below it.
 
         Examples
         --------
@@ -329,6 +338,14 @@ tails (d_r beyond b·σ), so there is nothing to move; use a smaller b (default 
         except ConfigError as exc:
             raise EmbedVerificationError(f"the mark cannot be read back: {exc}", report) from None
         report.score, report.threshold, report.verified = result.score, result.threshold, result.detected
+        weak = self.WEAK_SCORE is not None and not allow_weak and not result.score >= self.WEAK_SCORE
+        if result.detected and weak:
+            report.verified = False
+            raise EmbedVerificationError(
+                f"the mark is weak on this mesh: z = {result.score:.1f} against {result.n_reference} "
+                f"reference keys, below the {self.WEAK_SCORE:g} that {self.name} asks of a mark it writes "
+                f"({self.WEAK_REASON}); try another key, or: {self.STRONGER}; --allow-weak "
+                f"(allow_weak=True) writes it anyway; see meshmark schemes {self.name}", report, result)
         if result.detected:
             return result
         if report.moved_vertices == 0:

@@ -265,6 +265,10 @@ class SpoaRobust(SPOA):
              "(0.15-0.2 s on the Bunny)")
     STRONGER = ("a lower snr_db or a strength nearer 1 makes it stronger; on a mesh of a few thousand "
                 "vertices spoa gives the stronger mark")
+    #: a mark found below this z-score (against the reference keys) is refused as weak: on the
+    #: held-out meshes of docs/robust.md the marks that reach it stay below the paper's 1e-9
+    WEAK_SCORE = 15.0
+    WEAK_REASON = "weaker marks tell keys apart less surely than the paper's 1e-9 without attack"
     #: below this many vertices the default separates keys less well than ``spoa`` without attack
     #: (docs/robust.md, held-out meshes): the embedding's report says so
     SMALL_MESH_VERTICES = 20_000
