@@ -103,6 +103,10 @@ def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> N
           f"detect {timing['detect']:.0f}, other {timing['other']:.0f}")
     print(f"ratio to the decimator alone: compute {timing['compute_wall'] / floor:.2f}x, "
           f"whole run {timing['wall'] / floor:.2f}x (target {target:.1f}x)")
+    # the machine's speed drifts between the two timings above; within the sweep, its own attacks
+    # (the decimations and little else) stand for the decimator
+    spent = sum(timing[part] for part in ("embed", "attack", "detect", "other"))
+    print(f"within the sweep, all its worker-seconds over its attacks': {spent / timing['attack']:.2f}x")
 
 
 def _run_command(config: Path, out: Path) -> list[str]:
