@@ -93,7 +93,7 @@ def local_pool(workers: int, warm_up: Callable[[], None] | None = None) -> Itera
             finished = True
         finally:
             if not finished:
-                _stop_workers(pool)
+                stop_workers(pool)
             # idle workers exit on their own while the caller goes on (the interpreter joins them
             # at exit); a run's report need not wait for them
             pool.shutdown(wait=False, cancel_futures=True)
@@ -114,7 +114,7 @@ def _exit_with_parent(parent: int, interval: float = 1.0) -> None:
     A killed run (SIGTERM, SIGKILL, a closed terminal) would otherwise leave its workers
     computing their tasks for minutes, competing with whatever runs next.  Ctrl-C reaches every
     process of the terminal's group: the workers ignore it, and the run that started them stops
-    them (:func:`_stop_workers`), so that no half-done task is reported as failed.
+    them (:func:`stop_workers`), so that no half-done task is reported as failed.
     """
     import signal
     import threading
@@ -130,7 +130,7 @@ def _exit_with_parent(parent: int, interval: float = 1.0) -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
-def _stop_workers(pool: ProcessPoolExecutor, grace: float = 0.5) -> None:
+def stop_workers(pool: ProcessPoolExecutor, grace: float = 0.5) -> None:
     """Terminate a pool's worker processes now (their running tasks are lost), killing any that
     has not exited after ``grace`` seconds."""
     processes = list((getattr(pool, "_processes", None) or {}).values())
@@ -164,7 +164,7 @@ def _local_pool(function: Callable, tasks: Sequence[Any], workers: int,
         finished = True
     finally:
         if not finished:  # interrupted (Ctrl-C), a task failed, or the caller stopped reading: stop now
-            _stop_workers(pool)
+            stop_workers(pool)
             pool.shutdown(wait=False, cancel_futures=True)
 
 

@@ -56,7 +56,7 @@ from typing import TYPE_CHECKING, Any
 from meshmark.errors import ConfigError
 
 from .config import ResolvedConfig, import_plugins, level_text, load_config, resolve_config, setting_label
-from .executors import EXECUTOR_KINDS, local_pool, run_tasks
+from .executors import EXECUTOR_KINDS, local_pool, run_tasks, stop_workers
 from .store import (
     RunLock,
     compare_trials,
@@ -402,6 +402,8 @@ def _run_locked(config_path, resolved: ResolvedConfig, kind: str, n_workers: int
     planned = {task["id"] for task in tasks}
     pending = [task for task in tasks if not shard_path(shards_dir, task["id"]).is_file()]
     ignored = [p for p in shards_dir.glob("*.parquet") if p.stem not in planned]
+    if not pending and pool is not None:
+        stop_workers(pool)  # every task is done already: the workers need not finish their start
     timing = {"embed": 0.0, "attack": 0.0, "detect": 0.0}
     written: dict[str, pd.DataFrame] = {}
     import_plugins(config.plugins, config_path)
