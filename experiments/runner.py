@@ -48,7 +48,6 @@ import socket
 import sys
 import threading
 import time
-from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -59,6 +58,7 @@ from .config import ResolvedConfig, import_plugins, level_text, load_config, res
 from .executors import EXECUTOR_KINDS, local_pool, run_tasks, stop_workers
 from .store import (
     RunLock,
+    _now,
     compare_trials,
     import_shard_writer,
     read_shard,
@@ -250,10 +250,6 @@ def _default_out_dir(name: str) -> Path:
 
 
 # ---- run metadata ----------------------------------------------------------------------------
-def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
 def _versions() -> dict[str, str]:
     out = {"python": sys.version.split()[0]}
     for package in ("meshmark", "numpy", "scipy", "pandas", "pyarrow", "fast-simplification",
