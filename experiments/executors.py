@@ -87,8 +87,9 @@ def local_pool(workers: int, warm_up: Callable[[], None] | None = None) -> Itera
                                    initargs=(os.getpid(), warm_up))
         finished = False
         try:
-            for _ in range(workers):  # the executor spawns one process per submit while none is idle
-                pool.submit(os.getpid)
+            with _children_ignore_ctrl_c():
+                for _ in range(workers):  # the executor spawns one process per submit while none is idle
+                    pool.submit(os.getpid)
             yield pool
             finished = True
         finally:
@@ -97,6 +98,24 @@ def local_pool(workers: int, warm_up: Callable[[], None] | None = None) -> Itera
             # idle workers exit on their own while the caller goes on (the interpreter joins them
             # at exit); a run's report need not wait for them
             pool.shutdown(wait=False, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _children_ignore_ctrl_c() -> Iterator[None]:
+    """Processes started inside this block ignore SIGINT from their first instruction (an ignored
+    signal stays ignored across exec): a Ctrl-C while a worker is still starting would otherwise
+    print its interpreter's traceback; the run that started the workers stops them."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _start_worker(parent: int, warm_up: Callable[[], None] | None) -> None:

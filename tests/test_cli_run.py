@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import textwrap
 import time
 from pathlib import Path
@@ -109,6 +110,22 @@ def test_ctrl_c_stops_a_run_within_a_second_keeps_the_finished_tasks_and_the_sam
     assert meshmark_cli("meshmark run clean.yaml --workers 2 --no-figures", tmp_path).returncode == 0
     trials = [pd.read_parquet(tmp_path / "results" / run / "trials.parquet") for run in ("sweep", "clean")]
     assert compare_trials(*trials)
+
+
+def test_ctrl_c_while_the_command_line_is_still_imported_ends_in_one_line(monkeypatch, capsys):
+    """The console script imports the CLI inside its own guard: a Ctrl-C during that import (the
+    first ~0.15 s of every command) is one line and exit 130, as later."""
+    import types
+
+    from experiments import console
+
+    class Interrupted(types.ModuleType):
+        def __getattr__(self, name):
+            raise KeyboardInterrupt
+
+    monkeypatch.setitem(sys.modules, "experiments.cli", Interrupted("experiments.cli"))
+    assert console.main() == 130
+    assert capsys.readouterr().err == "meshmark: interrupted\n"
 
 
 def test_a_corrupt_mesh_listed_in_a_config_fails_validation_before_any_work(tmp_path):

@@ -551,6 +551,35 @@ def test_a_local_pool_starts_its_workers_at_once_and_warms_them():
     assert seen == [True] * 4
 
 
+def _report_sigint(queue) -> None:
+    import signal
+
+    queue.put(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)
+
+
+def test_workers_start_with_ctrl_c_ignored_and_the_parent_keeps_its_handler():
+    """A Ctrl-C while a worker is still starting (before any initializer) must not print its
+    interpreter's traceback: the workers are spawned with SIGINT ignored, which exec keeps."""
+    import multiprocessing
+    import signal
+
+    from experiments.executors import _children_ignore_ctrl_c
+
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    before = signal.getsignal(signal.SIGINT)
+    with _children_ignore_ctrl_c():
+        child = context.Process(target=_report_sigint, args=(queue,))
+        child.start()
+    assert signal.getsignal(signal.SIGINT) is before
+    assert queue.get(timeout=60) is True
+    child.join(60)
+    outside = context.Process(target=_report_sigint, args=(queue,))  # and without the block: not ignored
+    outside.start()
+    assert queue.get(timeout=60) is False
+    outside.join(60)
+
+
 def test_sweep_workers_load_numba_at_their_start_only_for_long_sweeps(monkeypatch):
     from experiments.runner import PRELOAD_KEYS_PER_WORKER, _preload_kernels
     from meshmark import compiled
