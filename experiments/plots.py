@@ -368,14 +368,11 @@ def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame 
     jobs = [(block, figures_dir, formats, composite, has_z)
             for _, block in trials.groupby(["mesh", "attack"], sort=False)]
     if workers > 1 and len(jobs) > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from .executors import run_tasks  # its workers: one thread each, Ctrl-C stops them cleanly
 
-        from .executors import _single_threaded_children
-
-        with _single_threaded_children(), ProcessPoolExecutor(
-                max_workers=min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
-            drawn = list(pool.map(_draw_block, jobs))
+        by_index = {task[0]: paths for task, paths in
+                    run_tasks(_draw_numbered, list(enumerate(jobs)), kind="local", workers=workers)}
+        drawn = [by_index[i] for i in range(len(jobs))]
     else:
         drawn = [_draw_block(job) for job in jobs]
     paths = [path for block in drawn for path in block]
@@ -383,6 +380,10 @@ def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame 
         with _style():
             paths += draw_eer_by_level(summarise(trials) if table is None else table, figures_dir, formats)
     return paths
+
+
+def _draw_numbered(task: tuple[int, tuple]) -> list[str]:
+    return _draw_block(task[1])
 
 
 def redraw(results_dir: str | Path, *, formats: Sequence[str] = FORMATS,
