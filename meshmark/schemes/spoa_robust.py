@@ -131,6 +131,9 @@ def _solve_side(op, side: np.ndarray, change: np.ndarray, name: str) -> np.ndarr
 class SpoaRobust(SPOA):
     """SPOA with an area-weighted frame and a smooth embedding (beyond the paper, docs/robust.md).
 
+    :meth:`verify` (every ``meshmark.embed`` and ``meshmark embed``) refuses a mark that it finds
+    below z = :attr:`WEAK_SCORE` against its reference keys, unless ``allow_weak``.
+
     Parameters
     ----------
     frame : {"area", "vertex", "volume"}
