@@ -110,7 +110,8 @@ def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> N
 
 
 def _run_command(config: Path, out: Path) -> list[str]:
-    return [sys.executable, "-m", "experiments.console", "run", str(config), "--out", str(out), "--no-figures"]
+    return [sys.executable, "-m", "experiments.console", "run", str(config), "--out", str(out),
+            "--no-figures"]
 
 
 def killed_and_resumed(kill_at: float, keys: int | None = None) -> None:

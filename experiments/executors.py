@@ -183,8 +183,7 @@ def _local_pool(function: Callable, tasks: Sequence[Any], workers: int,
         finished = True
     finally:
         if not finished:  # interrupted (Ctrl-C), a task failed, or the caller stopped reading: stop now
-            stop_workers(pool)
-            pool.shutdown(wait=False, cancel_futures=True)
+            stop_workers(pool)  # the pool's owner (local_pool) shuts it down
 
 
 #: packages whose versions must match between the client and every dask worker (the rows depend

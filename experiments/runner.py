@@ -333,13 +333,13 @@ def run(
     started_at = _now()
     with contextlib.ExitStack() as workers_stack:
         # the local workers start first: their start overlaps the checks of the config and meshes
-        pool = _early_pool(workers_stack, config_path, executor, address, workers)
+        pool = _early_pool(workers_stack, config_path, keys, executor, address, workers)
         resolved = resolve_config(config_path, keys=keys)
         config = resolved.config
-        kind = executor or ("dask" if address else config.executor.kind)
+        kind, n_workers = _executor(config, executor, address, workers)
         if kind not in EXECUTOR_KINDS:
             raise ConfigError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTOR_KINDS)}")
-        n_workers = int(workers if workers is not None else config.executor.workers)
+        n_workers = int(n_workers)
         if n_workers < 1:
             raise ConfigError(f"workers must be at least 1, got {n_workers}")
         address = address or config.executor.address
@@ -351,7 +351,13 @@ def run(
                                figures=figures)
 
 
-def _early_pool(stack: contextlib.ExitStack, config_path: str | Path, executor: str | None,
+def _executor(config, executor: str | None, address: str | None, workers: int | None) -> tuple[str, Any]:
+    """The executor kind and number of workers of a run: the overrides, else the config's."""
+    kind = executor or ("dask" if address else config.executor.kind)
+    return kind, workers if workers is not None else config.executor.workers
+
+
+def _early_pool(stack: contextlib.ExitStack, config_path: str | Path, keys: int | None, executor: str | None,
                 address: str | None, workers: int | None):
     """Start the local worker pool of the config's executor now, or return None (another executor,
     or a config that fails even its fields: :func:`resolve_config` then says why)."""
@@ -359,12 +365,13 @@ def _early_pool(stack: contextlib.ExitStack, config_path: str | Path, executor: 
         config = load_config(config_path)
     except ConfigError:
         return None
-    kind = executor or ("dask" if address else config.executor.kind)
-    n_workers = workers if workers is not None else config.executor.workers
+    kind, n_workers = _executor(config, executor, address, workers)
     if kind != "local" or not isinstance(n_workers, int) or n_workers < 1:
         return None
+    # the keys override as resolve_config will take it (a bad one is its to refuse)
+    correct = keys if isinstance(keys, int) and not isinstance(keys, bool) else config.keys.correct
     return stack.enter_context(local_pool(n_workers, functools.partial(
-        warm_up, compiled=_preload_kernels(config.keys.correct, n_workers))))
+        warm_up, compiled=_preload_kernels(correct, n_workers))))
 
 
 #: a worker loads numba as it starts when it has at least this many correct keys to run: measured
