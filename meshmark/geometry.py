@@ -153,7 +153,7 @@ def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """
     if faces.size == 0:
         return np.ones(vertices.shape[0])
-    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    a, b, c = (np.take(vertices, faces[:, k], axis=0) for k in range(3))  # take: ~3x faster than V[idx]
     area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1) / 3.0
     return np.bincount(faces.ravel(), weights=np.repeat(area, 3), minlength=vertices.shape[0])
 
@@ -212,7 +212,7 @@ def cotangent_weights(vertices: np.ndarray, faces: np.ndarray, corner_edge: np.n
     """
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    corners = [V[F[:, k]] for k in range(3)]
+    corners = [np.take(V, F[:, k], axis=0) for k in range(3)]  # take: ~3x faster than V[idx] rows
     # the sides opposite corners 0, 1, 2, column by column (faster than (m, 3) broadcasting)
     side = [[corners[(k + 2) % 3][:, c] - corners[(k + 1) % 3][:, c] for c in range(3)] for k in range(3)]
     a, b = side[2], side[1]  # corner 0 sits between sides 2 (0→1) and 1 (2→0)
