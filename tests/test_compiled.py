@@ -9,7 +9,7 @@ import pytest
 
 from meshmark import compiled
 from meshmark.errors import ConfigError
-from meshmark.operators import build_operator
+from meshmark.operators import MeanOperator, build_operator
 from meshmark.schemes import get_scheme, spoa
 
 pytest.importorskip("numba")
@@ -147,6 +147,50 @@ def test_the_compiled_ring_one_neighbourhood_equals_numpys(bunny, monkeypatch):
             assert np.array_equal(a.data, b.data) and a.data.dtype == b.data.dtype
         points = vertices - vertices.mean(axis=0)
         assert np.array_equal(fast(points), plain(points), equal_nan=True)  # eq 11, bit for bit
+
+
+def test_the_edge_kernel_of_mid_sized_meshes_equals_numpy(bunny, monkeypatch):
+    """With numba loaded, below the ring-1 kernel's size numpy sorts the edge keys and a kernel does
+    the rest: the same edges, degrees, adjacency and eq 11, bit for bit."""
+    import numba  # noqa: F401  (loaded)
+
+    monkeypatch.setattr(MeanOperator, "edge_kernel_min_vertices", 10)  # the fan case too
+    for vertices, faces in _ring_mesh_cases(bunny):
+        monkeypatch.setenv("MESHMARK_COMPILED", "never")
+        plain = build_operator("mean", vertices, faces)
+        monkeypatch.setenv("MESHMARK_COMPILED", "auto")
+        fast = build_operator("mean", vertices, faces)
+        assert plain._edge_kernel is None and fast._edge_kernel is not None and fast._kernel is None
+        assert np.array_equal(fast._u, plain._u) and np.array_equal(fast._v, plain._v)
+        assert fast._u.dtype == plain._u.dtype == np.int64
+        assert np.array_equal(fast.valid, plain.valid)
+        assert np.array_equal(fast._inv_degree, plain._inv_degree, equal_nan=True)
+        a, b = plain.support, fast.support
+        assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
+        points = vertices - vertices.mean(axis=0)
+        assert np.array_equal(fast(points), plain(points), equal_nan=True)  # eq 11, bit for bit
+
+
+def test_the_compiled_prefix_sums_and_searches_equal_numpys(monkeypatch):
+    import numba  # noqa: F401  (loaded)
+
+    from meshmark.schemes import spoa_tails
+
+    rng = np.random.default_rng(11)
+    d = np.round(rng.standard_normal(5_000), 2)  # ties and exact zeros
+    d[::97] = 0.0
+    a = np.sort(np.round(rng.uniform(0, 3, 4_000), 3))  # repeated values
+    x = np.concatenate([rng.choice(a, 1_500), rng.uniform(-1, 4, 1_500), [a[0], a[-1], -np.inf]])
+    found = {}
+    for mode in ("never", "auto"):
+        monkeypatch.setenv("MESHMARK_COMPILED", mode)
+        found[mode] = (spoa_tails.prefix_sums(d), spoa_tails.search_many(a, x, "left"),
+                       spoa_tails.search_many(a, x, "right"), spoa_tails.search_many(a, x[:-1], "right"))
+    for plain, fast in zip(found["never"], found["auto"], strict=True):
+        assert plain.dtype == fast.dtype and np.array_equal(plain, fast)
+    assert np.array_equal(found["auto"][1], np.searchsorted(a, x, "left"))
+    assert np.array_equal(found["auto"][3], np.searchsorted(a, x[:-1], "right"))
+    assert found["auto"][0][0, -1] == (d < 0).sum() and found["auto"][0][2, -1] == (d > 0).sum()
 
 
 def test_the_ring_one_kernel_waits_for_large_meshes(small_bunny, monkeypatch):

@@ -94,3 +94,58 @@ def ring_mean(indptr, indices, radii, inv_degree):
                 upper += radii[j]
         H[i] = (upper + lower) * inv_degree[i]
     return H
+
+
+@njit(cache=True)
+def edge_keys(faces, n, keys):
+    """``keys`` filled with ``min·n + max`` of every face side, as
+    :func:`meshmark.geometry.unique_edges` makes them (its order: sides a→b, then b→c, then c→a)."""
+    m = faces.shape[0]
+    for f in range(m):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        keys[f] = min(a, b) * n + max(a, b)
+        keys[m + f] = min(b, c) * n + max(b, c)
+        keys[2 * m + f] = min(c, a) * n + max(c, a)
+
+
+@njit(cache=True)
+def edges_from_sorted_keys(keys, n):
+    """The distinct edges ``(u, v)``, ``u < v``, of sorted edge keys (self-loops of degenerate
+    faces dropped) and each vertex's degree: :func:`meshmark.geometry.unique_edges` from its
+    sort on, and the degrees the mean operator counts."""
+    u = np.empty(keys.size, np.int64)
+    v = np.empty(keys.size, np.int64)
+    degree = np.zeros(n, np.int64)
+    e = 0
+    previous = -1
+    for k in range(keys.size):
+        key = keys[k]
+        if key == previous:
+            continue
+        previous = key
+        a = key // n
+        b = key - a * n
+        if a == b:
+            continue
+        u[e] = a
+        v[e] = b
+        degree[a] += 1
+        degree[b] += 1
+        e += 1
+    return u[:e].copy(), v[:e].copy(), degree
+
+
+@njit(cache=True)
+def edge_mean(u, v, radii, inv_degree):
+    """Eq 11 over the edge list in numpy's order: per vertex the sum over its higher neighbours
+    (a bincount over ``u``) plus the sum over its lower ones (over ``v``), times 1/degree."""
+    n = radii.size
+    upper = np.zeros(n)
+    lower = np.zeros(n)
+    for e in range(u.size):
+        upper[u[e]] += radii[v[e]]
+        lower[v[e]] += radii[u[e]]
+    H = np.empty(n)
+    for i in range(n):
+        H[i] = (upper[i] + lower[i]) * inv_degree[i]
+    return H

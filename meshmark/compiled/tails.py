@@ -31,3 +31,49 @@ def tail_counts(d, lo, hi, upper, thr):
                     count += 1
         out[q] = count
     return out
+
+
+@njit(cache=True)
+def prefix_sums(d):
+    """:func:`meshmark.schemes.spoa_tails.prefix_sums` (the running count and sum of squares of
+    the negative ``d``, then of the positive), in its order: numpy's cumulative sums add every
+    entry in turn, the zeros of the other side included, which change no bit."""
+    n = d.size
+    out = np.zeros((4, n + 1))
+    n_neg = 0.0
+    ss_neg = 0.0
+    n_pos = 0.0
+    ss_pos = 0.0
+    for i in range(n):
+        x = d[i]
+        if x < 0:
+            n_neg += 1.0
+            ss_neg += x * x
+        elif x > 0:
+            n_pos += 1.0
+            ss_pos += x * x
+        out[0, i + 1] = n_neg
+        out[1, i + 1] = ss_neg
+        out[2, i + 1] = n_pos
+        out[3, i + 1] = ss_pos
+    return out
+
+
+@njit(cache=True)
+def search_in_order(a, x, order, right):
+    """``np.searchsorted(a, x, "right" if right else "left")`` for finite ``x`` visited in the
+    order ``order`` (ascending ``x``): one walk along the sorted ``a``, ``O(len(a) + len(x))``."""
+    out = np.empty(x.size, np.intp)
+    n = a.size
+    p = 0
+    for k in range(x.size):
+        i = order[k]
+        v = x[i]
+        if right:
+            while p < n and a[p] <= v:
+                p += 1
+        else:
+            while p < n and a[p] < v:
+                p += 1
+        out[i] = p
+    return out

@@ -42,6 +42,9 @@ class MeanOperator(NeighbourhoodOperator):
     uses_points = False
     #: below this the kernel's buckets lose to numpy's sort of the edge keys, which then fits in cache
     compiled_min_vertices = 100_000
+    #: below ``compiled_min_vertices``, with numba loaded, numpy sorts the edge keys and a kernel
+    #: does the rest
+    edge_kernel_min_vertices = 1000
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         n = vertices.shape[0]
@@ -49,6 +52,7 @@ class MeanOperator(NeighbourhoodOperator):
         self._support: sp.csr_matrix | None = None
         self._weights_t: sp.csr_matrix | None = None
         self._kernel = None
+        self._edge_kernel = None
         if compiled.active(n, min_vertices=self.compiled_min_vertices):
             import scipy.sparse as sp
 
@@ -62,6 +66,17 @@ class MeanOperator(NeighbourhoodOperator):
             ones = np.ones(indices.size, dtype=np.int8)
             self._support = sp.csr_matrix((ones, indices, indptr), shape=(n, n))
             deg = np.diff(indptr)
+        elif compiled.active(n, min_vertices=self.edge_kernel_min_vertices) and n * n < 2**31:
+            from ..compiled import ring as kernel
+
+            # numpy's sort of the edge keys (it beats the buckets here), the rest compiled: the
+            # same edges, degrees and H
+            self._edge_kernel = kernel
+            F = np.asarray(faces, dtype=np.int32).reshape(-1, 3)
+            keys = np.empty(3 * F.shape[0], dtype=np.int32)
+            kernel.edge_keys(F, np.int32(n), keys)
+            keys.sort()
+            self._u, self._v, deg = kernel.edges_from_sorted_keys(keys, n)
         else:
             self._u, self._v = unique_edges(faces, n)
             deg = np.bincount(self._u, minlength=n) + np.bincount(self._v, minlength=n)
@@ -106,6 +121,9 @@ class MeanOperator(NeighbourhoodOperator):
             return self._kernel.ring_mean(A.indptr, A.indices, np.ascontiguousarray(r, dtype=np.float64),
                                           self._inv_degree)  # eq 11
         n, u, v = self._n, self._u, self._v
+        if self._edge_kernel is not None:
+            return self._edge_kernel.edge_mean(u, v, np.ascontiguousarray(r, dtype=np.float64),
+                                               self._inv_degree)  # eq 11
         total = np.bincount(u, weights=r[v], minlength=n) + np.bincount(v, weights=r[u], minlength=n)
         return total * self._inv_degree  # eq 11
 

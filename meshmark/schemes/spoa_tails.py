@@ -135,6 +135,10 @@ def prepared_from(theta: np.ndarray, d: np.ndarray, valid: np.ndarray, name: str
 def prefix_sums(d: np.ndarray) -> np.ndarray:
     """Cumulative rows (length n+1): count and sum of squares of negative d, the same for
     positive d."""
+    if compiled.active(d.size, TAIL_KERNEL_MIN_VERTICES):  # numba is loaded: one pass, the same bits
+        from ..compiled.tails import prefix_sums as compiled_prefix_sums
+
+        return compiled_prefix_sums(np.ascontiguousarray(d, dtype=np.float64))
     neg, pos = d < 0, d > 0
     sq = d * d
     rows = np.stack([neg, np.where(neg, sq, 0.0), pos, np.where(pos, sq, 0.0)]).astype(float)
@@ -160,6 +164,11 @@ def search_many(
         return np.searchsorted(a, x, side=side)
     if order is None:
         order = np.argsort(x)
+    if compiled.active(a.size, TAIL_KERNEL_MIN_VERTICES) and np.isfinite(x[order[-1]]) \
+            and np.isfinite(x[order[0]]):  # numba is loaded: one merge walk, the same positions
+        from ..compiled.tails import search_in_order
+
+        return search_in_order(a, x, order, side == "right")
     out = np.empty(x.size, dtype=np.intp)
     out[order] = np.searchsorted(a, x[order], side=side)
     return out
