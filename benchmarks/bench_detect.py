@@ -83,13 +83,17 @@ def bare_kernel(V: np.ndarray, F: np.ndarray, starts: np.ndarray, w: np.ndarray,
     return float(np.mean(ratios))  # eq 27
 
 
-def median_time(fn, repeat: int) -> float:
-    times = []
+def paired_times(first, second, repeat: int) -> tuple[float, float, float]:
+    """Medians of ``first()`` and ``second()`` timed in turn, and the median of their per-turn
+    ratios: run back to back, both see the machine at the same speed (it drifts by tens of
+    percent within minutes)."""
+    a, b = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+        for fn, times in ((first, a), (second, b)):
+            start = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - start)
+    return statistics.median(a), statistics.median(b), statistics.median(y / x for x, y in zip(a, b, strict=True))
 
 
 def command_times(path: Path, key: str, repeat: int) -> dict[str, float]:
@@ -133,9 +137,9 @@ def main() -> None:
             repeat = args.repeat if size < 100_000 else max(3, args.repeat // 2)
             meshmark.detect(marked, key)  # the reference keys' intervals, drawn once per process
             kernel_args = (marked.vertices, marked.faces, starts, w, scheme.t, p["b"])
-            bare = median_time(lambda a=kernel_args: bare_kernel(*a), repeat)
-            full = median_time(lambda m=marked: meshmark.detect(m, key), repeat)
-            print(f"{'bunny':<16}{marked.n_vertices:>9}{bare:>15.3f}{full:>10.3f}{full / bare:>7.2f}"
+            bare, full, ratio = paired_times(lambda a=kernel_args: bare_kernel(*a),
+                                             lambda m=marked: meshmark.detect(m, key), repeat)
+            print(f"{'bunny':<16}{marked.n_vertices:>9}{bare:>15.3f}{full:>10.3f}{ratio:>7.2f}"
                   f"{DETECT_TARGET:>8.1f}")
             if small_path is None:
                 small_path = Path(tmp) / "marked-48k.ply"
