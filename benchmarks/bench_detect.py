@@ -93,7 +93,8 @@ def paired_times(first, second, repeat: int) -> tuple[float, float, float]:
             start = time.perf_counter()
             fn()
             times.append(time.perf_counter() - start)
-    return statistics.median(a), statistics.median(b), statistics.median(y / x for x, y in zip(a, b, strict=True))
+    ratios = [y / x for x, y in zip(a, b, strict=True)]
+    return statistics.median(a), statistics.median(b), statistics.median(ratios)
 
 
 def command_times(path: Path, key: str, repeat: int) -> dict[str, float]:
