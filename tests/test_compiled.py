@@ -232,10 +232,17 @@ def test_the_compiled_membership_equals_numpys_at_the_edges(monkeypatch):
     assert (members["always"] == -1).mean() > 0.99
 
 
-@pytest.mark.parametrize("statistic", ["tail", "tail-contrast"])
+@pytest.mark.parametrize("statistic", ["tail", "tail-contrast", "tail-mean-2", "tail-mean-4"])
 def test_the_compiled_tail_counts_give_numpys_ratios(small_bunny, statistic, monkeypatch):
-    """Few keys (direct comparison), many (the range counter) and the kernel: the same D_w."""
-    scheme = get_scheme("spoa-robust", statistic=statistic) if statistic != "tail" else get_scheme("spoa")
+    """Few keys (direct comparison), many (the range counter) and the kernels (one tail per pass,
+    or two: contrast's two sides, two thresholds): the same D_w."""
+    if statistic == "tail":
+        scheme = get_scheme("spoa")
+    elif statistic.startswith("tail-mean"):
+        thresholds = [0.2, 0.3] if statistic.endswith("2") else [0.2, 0.3, 0.4, 0.5]
+        scheme = get_scheme("spoa-robust", statistic="tail-mean", thresholds=thresholds)
+    else:
+        scheme = get_scheme("spoa-robust", statistic=statistic)
     marked, _ = scheme.embed(small_bunny, "tails-key-2026")
     for keys in (["tails-key-2026"], [f"k{i}" for i in range(40)]):
         found = {}

@@ -34,6 +34,28 @@ def tail_counts(d, lo, hi, upper, thr):
 
 
 @njit(cache=True)
+def tail_pair_counts(d, lo, hi, upper_a, thr_a, upper_b, thr_b):
+    """:func:`tail_counts` of two tails ``a`` and ``b`` of every range in one pass over its
+    members (the same integer counts, each member read once): a lower tail ``d < −t`` is
+    counted as ``−d > t``, exactly, so that the loop has no branch."""
+    out = np.empty((2, lo.size), np.int64)
+    for q in range(lo.size):
+        sa = 1.0 if upper_a[q] else -1.0
+        sb = 1.0 if upper_b[q] else -1.0
+        ta = thr_a[q]
+        tb = thr_b[q]
+        count_a = 0
+        count_b = 0
+        for i in range(lo[q], hi[q]):
+            x = d[i]
+            count_a += sa * x > ta
+            count_b += sb * x > tb
+        out[0, q] = count_a
+        out[1, q] = count_b
+    return out
+
+
+@njit(cache=True)
 def prefix_sums(d):
     """:func:`meshmark.schemes.spoa_tails.prefix_sums` (the running count and sum of squares of
     the negative ``d``, then of the positive), in its order: numpy's cumulative sums add every

@@ -218,11 +218,17 @@ def tail_counts(
     n = prepared.d_sorted[0].size
     if compiled.active(n, TAIL_KERNEL_MIN_VERTICES):  # numba is loaded: compare every member, compiled
         from ..compiled.tails import tail_counts as compiled_counts
+        from ..compiled.tails import tail_pair_counts
 
         upper = np.concatenate([u for _ in thresholds for u, _s in tails])
         thr = np.concatenate([b * sigma for b in thresholds for _u, sigma in tails])
         repeat = len(thresholds) * len(tails)
-        counts = compiled_counts(prepared.d_sorted[0], np.tile(lo, repeat), np.tile(hi, repeat), upper, thr)
+        d = prepared.d_sorted[0]
+        if repeat == 2:  # both tails of a range in one pass over its members
+            U, T = upper.reshape(2, -1), thr.reshape(2, -1)
+            counts = tail_pair_counts(d, lo, hi, U[0], T[0], U[1], T[1])
+        else:
+            counts = compiled_counts(d, np.tile(lo, repeat), np.tile(hi, repeat), upper, thr)
         return [list(per_threshold) for per_threshold in counts.reshape(len(thresholds), len(tails), -1)]
     if members is not None:
         rows, seg = members
