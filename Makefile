@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml
 	@# counts) once now: numba caches them
 	MESHMARK_COMPILED=always $(PY) -W ignore -c "import meshmark; m = meshmark.data.load('bunny-small'); meshmark.embed(m, key='compile-spoa-kernel', scheme='spoa'); s = meshmark.get_scheme('spoa', operator='bezier'); s.detect(s.embed(m, 'compile-bezier-kernel')[0], 'compile-bezier-kernel')"
 	@# and those that run only while numba is loaded, below the ring-1 kernel's size (a sweep's detection)
-	$(PY) -W ignore -c "import meshmark, meshmark.compiled as c; c.preload(); m = meshmark.data.load('bunny-small'); meshmark.detect(m, 'compile-detection-kernels')"
+	$(PY) -W ignore -c "import meshmark, meshmark.compiled as c; c.preload(); m = meshmark.data.load('bunny-small'); meshmark.detect(m, 'compile-detection-kernels'); meshmark.detect(m, 'compile-detection-kernels', scheme='spoa-robust')"
 	@# byte-compile the project now: with PYTHONDONTWRITEBYTECODE set, every command would compile it again
 	$(PY) -m compileall -q meshmark attacks experiments
 	@touch $(STAMP)
