@@ -251,3 +251,46 @@ def patch_rings(points, axes, indptr, indices, depth, ridge):
         H[i] = h
         ok[i] = good
     return H, ok
+
+
+@njit(cache=True, error_model="numpy")
+def linearised_csr(s_indptr, s_indices, rows, ok, weights, along, radii, fall, a_indptr, a_indices,
+                   inv_degree):
+    """CSR of ``W`` (eq 14's patch weights held fixed): row ``rows[q]`` with ``ok[q]`` holds
+    ``weights · along / r`` over its support row (``weights``, ``along`` flat in the order of the
+    support rows of ``rows``, as :func:`patch_csr` gives them), a row with ``fall`` the ring-1
+    mean's ``1/deg`` over its ring-1 row, any other row nothing.  Columns ascend within rows
+    where the support's and the ring-1 rows do."""
+    n = s_indptr.size - 1
+    length = np.zeros(n + 1, np.int64)
+    for q in range(rows.size):
+        if ok[q]:
+            i = rows[q]
+            length[i + 1] = s_indptr[i + 1] - s_indptr[i]
+    for i in range(n):
+        if fall[i]:
+            length[i + 1] = a_indptr[i + 1] - a_indptr[i]
+    for i in range(n):
+        length[i + 1] += length[i]
+    indices = np.empty(length[n], np.int32)
+    data = np.empty(length[n])
+    base = 0
+    for q in range(rows.size):
+        i = rows[q]
+        start = s_indptr[i]
+        m = s_indptr[i + 1] - start
+        if ok[q]:
+            p = length[i]
+            for k in range(m):
+                j = s_indices[start + k]
+                indices[p + k] = j
+                data[p + k] = weights[base + k] * along[base + k] / radii[j]
+        base += m
+    for i in range(n):
+        if fall[i]:
+            p = length[i]
+            for k in range(a_indptr[i], a_indptr[i + 1]):
+                indices[p] = a_indices[k]
+                data[p] = inv_degree[i]
+                p += 1
+    return length, indices, data

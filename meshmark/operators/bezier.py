@@ -259,6 +259,8 @@ class BezierOperator(NeighbourhoodOperator):
         ``1/deg`` where the vertex falls back to eq 11.  ``W r = H(points)`` at ``points``.
         """
         points = np.asarray(points, dtype=np.float64)
+        if self._kernel:
+            return self._linearised_compiled(points)
         rows, _, (row_of, neighbour, weights, along) = self._patches(points)
         n = points.shape[0]
         fitted = self._record_fitted(rows, n)
@@ -272,6 +274,27 @@ class BezierOperator(NeighbourhoodOperator):
             shape=(n, n),
         )
         return LinearisedOperator(W, self.support, self.valid, source=self.describe())
+
+    def _linearised_compiled(self, points: np.ndarray) -> NeighbourhoodOperator:
+        """:meth:`linearised` with the compiled patch, ``W`` assembled as CSR by a kernel (the
+        same matrix, entry for entry, without the COO round trip and the ring-1 transposes)."""
+        from ..compiled.bezier import linearised_csr, patch_csr
+
+        rows_all = self._candidates()
+        S = self.support
+        _, ok, weights, along = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge)
+        n = points.shape[0]
+        fitted = self._record_fitted(rows_all[ok], n)
+        ring1 = self._fallback.support
+        indptr, indices, data = linearised_csr(
+            S.indptr, S.indices, rows_all, ok, weights, along, norms(points), self.valid & ~fitted,
+            ring1.indptr, ring1.indices, self._fallback.inverse_degree,
+        )
+        if indptr[-1] < np.iinfo(np.int32).max:
+            indptr = indptr.astype(np.int32)  # as scipy's own CSR
+        W = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+        W.has_sorted_indices = True  # the support's and the ring-1 rows ascend
+        return LinearisedOperator(W, S, self.valid, source=self.describe())
 
     def _control_point_rows(self, points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.ndarray):
         """The literal patch (``fit="control-points"``) of each row: ``(H, weights, along, used, ok)``

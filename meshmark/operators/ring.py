@@ -85,6 +85,11 @@ class MeanOperator(NeighbourhoodOperator):
             self._inv_degree = np.where(self.valid, 1.0 / np.maximum(deg, 1), np.nan)
 
     @property
+    def inverse_degree(self) -> np.ndarray:
+        """``1/deg`` per vertex (NaN where it has no neighbours): eq 11's weight."""
+        return self._inv_degree
+
+    @property
     def support(self) -> sp.csr_matrix:
         if self._support is None:
             import scipy.sparse as sp
