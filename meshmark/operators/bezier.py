@@ -197,18 +197,7 @@ class BezierOperator(NeighbourhoodOperator):
             H, ok = patch_rings(points, self.axes, ring1.indptr, ring1.indices, self.depth, self.ridge)
             rows = np.flatnonzero(ok & self.valid)
             return rows, H[rows], None
-        rows_all = self._candidates()
-        if self._kernel:
-            from ..compiled.bezier import patch_csr
-
-            S = self.support
-            H, ok, weights, along = patch_csr(points, self.axes, S.indptr, S.indices, rows_all,
-                                              self.ridge)
-            sizes = np.diff(S.indptr)[rows_all]
-            keep = np.repeat(ok, sizes)
-            entries = (np.repeat(rows_all, sizes)[keep], _rows_members(S, rows_all)[keep],
-                       weights[keep], along[keep])
-            return rows_all[ok], H[ok], entries
+        rows_all = self._candidates()  # numpy; the compiled weights are :meth:`_linearised_compiled`'s
         counts = np.diff(self.support.indptr)
         parts = [self._fit_rows(points, rows, self.axes) for rows in _row_chunks(counts, rows_all)]
         if not parts:
@@ -404,14 +393,6 @@ class BezierOperator(NeighbourhoodOperator):
         else:
             out["max_iterations"] = self.max_iterations
         return out
-
-
-def _rows_members(support: sp.csr_matrix, rows: np.ndarray) -> np.ndarray:
-    """The neighbours of ``rows`` in one array, in CSR order."""
-    lo, hi = support.indptr[rows], support.indptr[rows + 1]
-    size = hi - lo
-    flat = np.repeat(lo - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
-    return support.indices[flat].astype(np.int64)
 
 
 def _is_real(value) -> bool:
