@@ -251,3 +251,32 @@ def test_the_compiled_tail_counts_give_numpys_ratios(small_bunny, statistic, mon
             found[mode] = scheme.ratios_by_orientation(scheme.prepare(marked), keys)
         assert np.array_equal(found["never"], found["always"], equal_nan=True)
         assert np.isfinite(found["always"]).all()
+
+
+def test_the_generated_normal_equations_are_what_the_generator_writes():
+    from meshmark.compiled import generate
+
+    assert generate.TARGET.read_text() == generate.source(), "run python -m meshmark.compiled.generate"
+
+
+def test_the_unrolled_solve_equals_the_numpy_cholesky_bit_for_bit():
+    from meshmark.compiled.normal_equations import first_column_of_inverse
+    from meshmark.operators.bezier_fit import GRID, MOMENTS, N_COEF, RIDGED, _first_column_of_inverse
+
+    rng = np.random.default_rng(3)
+    a, b = np.divmod(np.arange(N_COEF), GRID)
+    for ridge, spread in ((1e-3, 1.0), (0.0, 1.0), (0.5, 30.0), (1e-3, 1e-4)):
+        X, Y = spread * rng.normal(size=(2, 40))
+        moments = np.array([[np.sum(X**p * Y**q) for q in range(MOMENTS)] for p in range(MOMENTS)])
+        M = moments[a[:, None] + a[None, :], b[:, None] + b[None, :]]
+        trace = 0.0
+        for i in range(N_COEF):  # in order, as patch_rows sums it
+            trace = trace + M[i, i]
+        M[RIDGED, RIDGED] += ridge * (trace / N_COEF)
+        expected, ok = _first_column_of_inverse(M[None])
+        coef = np.empty(N_COEF)
+        assert first_column_of_inverse(moments, ridge, coef) == bool(ok[0])
+        assert np.array_equal(coef, expected[0])
+    flat = np.zeros((MOMENTS, MOMENTS))
+    flat[0, 0] = 1.0  # one point at the origin: a zero pivot
+    assert not first_column_of_inverse(flat, 0.0, np.empty(N_COEF))

@@ -17,13 +17,14 @@ import numpy as np
 from numba import njit
 
 from ..operators.bezier_fit import GRID, MOMENTS, N_COEF, POLE
+from .normal_equations import first_column_of_inverse
 
 
 @njit(cache=True)
 def _ring(indptr, indices, i, depth, seen, queue):
     """Breadth-first search from ``i`` to ``depth`` edges: the vertices found (``i`` excluded) in
     ``queue[1:tail]``, in the order found; returns ``tail``.  ``seen`` holds, per vertex, the last
-    search that found it."""
+    search that found it; ``queue`` has room for one vertex more than the mesh."""
     seen[i] = i
     queue[0] = i
     head, tail = 0, 1
@@ -34,10 +35,12 @@ def _ring(indptr, indices, i, depth, seen, queue):
             head += 1
             for e in range(indptr[v], indptr[v + 1]):
                 w = indices[e]
-                if seen[w] != i:
-                    seen[w] = i
-                    queue[tail] = w
-                    tail += 1
+                # branch-free (a third faster: whether a vertex is new is unpredictable); a vertex
+                # seen before is written past the tail and overwritten by the next new one
+                fresh = seen[w] != i
+                seen[w] = i
+                queue[tail] = w
+                tail += fresh
     return tail
 
 
@@ -47,7 +50,7 @@ def ring_support(indptr, indices, depth):
     each row in the order the search finds it."""
     n = indptr.size - 1
     seen = np.full(n, -1, np.int64)
-    queue = np.empty(n, np.int64)
+    queue = np.empty(n + 1, np.int64)
     out_ptr = np.zeros(n + 1, np.int64)
     capacity = max(16, 40 * n)
     out = np.empty(capacity, np.int32)
@@ -72,8 +75,7 @@ def _dot3(a0, a1, a2, b0, b1, b2):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom, M, L, inverse, z, coef,
-         weights_out):
+def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom, coef, weights_out):
     """The patch of vertex ``i`` over its ``m`` neighbours ``nbr[:m]``: ``(ok, H)``; with
     ``want_weights`` the weights ``g_k`` go to ``weights_out[:m]`` and the along-ray coordinates
     stay in ``along[:m]``."""
@@ -112,9 +114,6 @@ def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom,
     nv = np.sqrt(f0 * f0 + f1 * f1)
     cos, sin = f0 / nv, f1 / nv
     unit = 1.0 / np.sqrt(spread / m)
-    for a in range(MOMENTS):
-        for b in range(MOMENTS):
-            mom[a, b] = 0.0
     x_lo = np.inf
     x_hi = -np.inf
     y_lo = np.inf
@@ -130,58 +129,37 @@ def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom,
         X3 = X2 * X
         Y2 = Y * Y
         Y3 = Y2 * Y
-        xp[k, 0], xp[k, 1], xp[k, 2], xp[k, 3] = 1.0, X, X2, X3
-        yp[k, 0], yp[k, 1], yp[k, 2], yp[k, 3] = 1.0, Y, Y2, Y3
-        xs = (1.0, X, X2, X3, X2 * X2, X2 * X3, X3 * X3)
-        ys = (1.0, Y, Y2, Y3, Y2 * Y2, Y2 * Y3, Y3 * Y3)
-        for a in range(MOMENTS):
-            xa = xs[a]
-            for b in range(MOMENTS):
-                mom[a, b] += xa * ys[b]
+        xp[0, k], xp[1, k], xp[2, k], xp[3, k] = 1.0, X, X2, X3
+        xp[4, k], xp[5, k], xp[6, k] = X2 * X2, X2 * X3, X3 * X3
+        yp[0, k], yp[1, k], yp[2, k], yp[3, k] = 1.0, Y, Y2, Y3
+        yp[4, k], yp[5, k], yp[6, k] = Y2 * Y2, Y2 * Y3, Y3 * Y3
     if not (x_lo < 0 and x_hi > 0 and y_lo < 0 and y_hi > 0):
         return False, 0.0
-    for A in range(N_COEF):
-        for B in range(N_COEF):
-            M[A, B] = mom[A // GRID + B // GRID, A % GRID + B % GRID]
-    trace = 0.0
-    for A in range(N_COEF):
-        trace += M[A, A]
-    lam = ridge * (trace / N_COEF)
-    for A in range(N_COEF):
-        if A // GRID == GRID - 1 or A % GRID == GRID - 1:
-            M[A, A] += lam
-    for j in range(N_COEF):  # Cholesky, M = L Lᵀ
-        d = M[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0:
-            return False, 0.0
-        pivot = np.sqrt(d)
-        L[j, j] = pivot
-        inverse[j] = 1.0 / pivot
-        for i2 in range(j + 1, N_COEF):
-            v = M[i2, j]
-            for k in range(j):
-                v -= L[i2, k] * L[j, k]
-            L[i2, j] = v * inverse[j]
-    for j in range(N_COEF):  # y = M⁻¹ e₀
-        v = 1.0 if j == 0 else 0.0
-        for k in range(j):
-            v -= L[j, k] * z[k]
-        z[j] = v * inverse[j]
-    for j in range(N_COEF - 1, -1, -1):
-        v = z[j]
-        for k in range(j + 1, N_COEF):
-            v -= L[k, j] * coef[k]
-        coef[j] = v * inverse[j]
+    # the moments Σ_k X^a Y^b, a row of seven independent sums at a time (3× faster than one
+    # 7×7 update per neighbour; each sum still runs over k in order)
+    for a in range(MOMENTS):
+        s0 = s1 = s2 = s3 = s4 = s5 = s6 = 0.0
+        for k in range(m):
+            xa = xp[a, k]
+            s0 += xa * yp[0, k]
+            s1 += xa * yp[1, k]
+            s2 += xa * yp[2, k]
+            s3 += xa * yp[3, k]
+            s4 += xa * yp[4, k]
+            s5 += xa * yp[5, k]
+            s6 += xa * yp[6, k]
+        mom[a, 0], mom[a, 1], mom[a, 2], mom[a, 3] = s0, s1, s2, s3
+        mom[a, 4], mom[a, 5], mom[a, 6] = s4, s5, s6
+    if not first_column_of_inverse(mom, ridge, coef):  # y = M⁻¹ e₀, unrolled
+        return False, 0.0
     h = 0.0
     for k in range(m):
         g = 0.0
         for a in range(GRID):
             inner = 0.0
             for b in range(GRID):
-                inner += yp[k, b] * coef[GRID * a + b]
-            g += xp[k, a] * inner
+                inner += yp[b, k] * coef[GRID * a + b]
+            g += xp[a, k] * inner
         h += g * along[k]
         if want_weights:
             weights_out[k] = g
@@ -190,9 +168,8 @@ def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom,
 
 @njit(cache=True, error_model="numpy")
 def _buffers(width):
-    return (np.empty(width), np.empty(width), np.empty(width), np.empty((width, GRID)),
-            np.empty((width, GRID)), np.empty((MOMENTS, MOMENTS)), np.empty((N_COEF, N_COEF)),
-            np.zeros((N_COEF, N_COEF)), np.empty(N_COEF), np.empty(N_COEF), np.empty(N_COEF))
+    return (np.empty(width), np.empty(width), np.empty(width), np.empty((MOMENTS, width)),
+            np.empty((MOMENTS, width)), np.empty((MOMENTS, MOMENTS)), np.empty(N_COEF))
 
 
 @njit(cache=True, error_model="numpy")
@@ -206,7 +183,7 @@ def patch_csr(points, axes, indptr, indices, rows, ridge):
         size = indptr[rows[q] + 1] - indptr[rows[q]]
         width = max(width, size)
         total += size
-    x, y, along, xp, yp, mom, M, L, inverse, z, coef = _buffers(width)
+    x, y, along, xp, yp, mom, coef = _buffers(width)
     H = np.zeros(c)
     ok = np.zeros(c, np.bool_)
     weights = np.zeros(total)
@@ -216,8 +193,8 @@ def patch_csr(points, axes, indptr, indices, rows, ridge):
         i = rows[q]
         lo = indptr[i]
         m = indptr[i + 1] - lo
-        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, True, x, y, along, xp, yp, mom, M, L,
-                       inverse, z, coef, weights[base:base + m])
+        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, True, x, y, along, xp, yp, mom, coef,
+                       weights[base:base + m])
         if good:
             H[q] = h
             ok[q] = True
@@ -234,20 +211,20 @@ def patch_rings(points, axes, indptr, indices, depth, ridge):
     ring-1 CSR: ``(H, ok)`` (no weights, no neighbour lists kept)."""
     n = indptr.size - 1
     seen = np.full(n, -1, np.int64)
-    queue = np.empty(n, np.int64)
+    queue = np.empty(n + 1, np.int64)
     H = np.zeros(n)
     ok = np.zeros(n, np.bool_)
     width = 64
-    x, y, along, xp, yp, mom, M, L, inverse, z, coef = _buffers(width)
+    x, y, along, xp, yp, mom, coef = _buffers(width)
     dummy = np.empty(0)
     for i in range(n):
         tail = _ring(indptr, indices, i, depth, seen, queue)
         m = tail - 1
         if m > width:
             width = 2 * m
-            x, y, along, xp, yp, mom, M, L, inverse, z, coef = _buffers(width)
-        good, h = _fit(points, axes, i, queue[1:tail], m, ridge, False, x, y, along, xp, yp, mom, M, L,
-                       inverse, z, coef, dummy)
+            x, y, along, xp, yp, mom, coef = _buffers(width)
+        good, h = _fit(points, axes, i, queue[1:tail], m, ridge, False, x, y, along, xp, yp, mom, coef,
+                       dummy)
         H[i] = h
         ok[i] = good
     return H, ok

@@ -21,7 +21,7 @@ on where the neighbours lie in the plane; :func:`patch_rows` returns them, so th
 embedding, which moves vertices radially by a relative 1e-6…1e-4, can keep them fixed.
 
 Every sum runs over the neighbours in their order and every matrix step is written out, so
-that the compiled twin (:mod:`meshmark._bezier_kernel`) repeats the same arithmetic and gives
+that the compiled twin (:mod:`meshmark.compiled.bezier`) repeats the same arithmetic and gives
 the same bits.
 """
 
