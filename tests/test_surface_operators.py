@@ -338,6 +338,22 @@ def test_linearised_bezier_reproduces_h_and_stays_close_for_small_moves(small, f
     assert np.median(error) < 0.1 * np.median(response)
 
 
+@pytest.mark.parametrize("mode", ["never", "always"])
+def test_bezier_values_without_weights_are_the_linearisations(small, mode, monkeypatch):
+    """The embedding reads H at the moved vertices without the weights; it is what the weights found
+    there give (to rounding), and the vertices that fall back are the same."""
+    if mode == "always":
+        pytest.importorskip("numba")
+    monkeypatch.setenv("MESHMARK_COMPILED", mode)
+    V, F, P = small
+    H = build_operator("bezier", V, F)
+    values = H.linearised_values(P)
+    fitted = H.last_fitted.copy()
+    lin = H.linearised(P)
+    assert np.array_equal(fitted, H.last_fitted) and H.last_fallbacks < V.shape[0] // 20
+    np.testing.assert_allclose(values, lin.with_radii(None, np.linalg.norm(P, axis=1)), rtol=1e-12, atol=0)
+
+
 def test_compiled_and_numpy_bezier_agree(small, monkeypatch):
     """The embedding weights are the same bits; H from the compiled search differs in the last bits
     (the neighbours are summed in another order)."""
@@ -367,6 +383,23 @@ def test_spoa_with_bezier_reads_the_marked_mesh_as_detection_does(small_bunny):
     unmarked = float(fresh.ratios(fresh.prepare(small_bunny), [key])[0])
     assert report.ratio < 0.02 and unmarked > 0.15
     assert detected == pytest.approx(report.ratio, abs=2e-3)
+
+
+def test_spoa_with_bezier_finds_weights_only_for_rounds_that_move_vertices(small_bunny, monkeypatch):
+    """Each round reads H at its moved vertices; the weights there are found only when another
+    round follows (the last round's check needs only H)."""
+    calls = {"linearised": 0, "values": 0}
+    for name, key in (("linearised", "linearised"), ("linearised_values", "values")):
+        original = getattr(bz.BezierOperator, name)
+
+        def spy(self, points, original=original, key=key):
+            calls[key] += 1
+            return original(self, points)
+
+        monkeypatch.setattr(bz.BezierOperator, name, spy)
+    marked, report = get_scheme("spoa", operator="bezier").embed(small_bunny, "a")
+    assert report.converged and calls["values"] >= 2, calls  # two rounds at least
+    assert calls["linearised"] == calls["values"]  # the original's weights, then one per further round
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -173,9 +173,10 @@ def _buffers(width):
 
 
 @njit(cache=True, error_model="numpy")
-def patch_csr(points, axes, indptr, indices, rows, ridge):
+def patch_csr(points, axes, indptr, indices, rows, ridge, want_weights=True):
     """The patch of each of ``rows`` over its CSR neighbours: ``(H, ok, weights, along)``, the
-    last two flat in the CSR order of ``rows``' neighbours (``indptr`` of ``rows`` in turn)."""
+    last two flat in the CSR order of ``rows``' neighbours (``indptr`` of ``rows`` in turn; empty
+    without ``want_weights``)."""
     c = rows.size
     width = 1
     total = 0
@@ -186,6 +187,8 @@ def patch_csr(points, axes, indptr, indices, rows, ridge):
     x, y, along, xp, yp, mom, coef = _buffers(width)
     H = np.zeros(c)
     ok = np.zeros(c, np.bool_)
+    if not want_weights:
+        total = 0
     weights = np.zeros(total)
     along_out = np.zeros(total)
     base = 0
@@ -193,15 +196,17 @@ def patch_csr(points, axes, indptr, indices, rows, ridge):
         i = rows[q]
         lo = indptr[i]
         m = indptr[i + 1] - lo
-        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, True, x, y, along, xp, yp, mom, coef,
-                       weights[base:base + m])
+        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, want_weights, x, y, along, xp, yp, mom,
+                       coef, weights[base:base + m])
         if good:
             H[q] = h
             ok[q] = True
-            along_out[base:base + m] = along[:m]
-        else:
+            if want_weights:
+                along_out[base:base + m] = along[:m]
+        elif want_weights:
             weights[base:base + m] = 0.0
-        base += m
+        if want_weights:
+            base += m
     return H, ok, weights, along_out
 
 

@@ -177,6 +177,11 @@ class NeighbourhoodOperator(ABC):
         ``points`` and kept fixed (embedding moves vertices by a relative 1e-6…1e-4)."""
         return self
 
+    def linearised_values(self, points: np.ndarray) -> np.ndarray:
+        """``H`` at ``points`` as :meth:`linearised` at ``points`` reads it there; an operator whose
+        weights cost more than its values (``bezier``) skips the weights."""
+        return self.linearised(points)(points)
+
     def update(self, H: np.ndarray, points: np.ndarray, moved: np.ndarray, delta_r: np.ndarray) -> np.ndarray:
         """``H`` after the radii of ``moved`` changed by ``delta_r``, and the vertices it changed
         (possibly repeated).

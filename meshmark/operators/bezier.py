@@ -264,6 +264,25 @@ class BezierOperator(NeighbourhoodOperator):
         )
         return LinearisedOperator(W, self.support, self.valid, source=self.describe())
 
+    def linearised_values(self, points: np.ndarray) -> np.ndarray:
+        """``H`` at ``points`` as :meth:`linearised` at ``points`` gives it (``W r`` there, to
+        rounding), without finding the weights: the patch over the support of every vertex, eq 11
+        where it falls back."""
+        points = np.asarray(points, dtype=np.float64)
+        H = self._fallback(points)
+        if self._kernel:
+            from ..compiled.bezier import patch_csr
+
+            rows_all = self._candidates()
+            S = self.support
+            h, ok, _, _ = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge, False)
+            rows, h = rows_all[ok], h[ok]
+        else:
+            rows, h, _ = self._patches(points, want_weights=False)
+        H[rows] = h
+        self._record_fitted(rows, H.shape[0])
+        return H
+
     def _linearised_compiled(self, points: np.ndarray) -> NeighbourhoodOperator:
         """:meth:`linearised` with the compiled patch, ``W`` assembled as CSR by a kernel (the
         same matrix, entry for entry, without the COO round trip and the ring-1 transposes)."""

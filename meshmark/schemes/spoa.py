@@ -197,11 +197,11 @@ class SPOA(Scheme):
     #: relinearisation does, ``meshmark operators --linearisation``)
     relinearise = True
 
-    def _relinearised(self, mesh: Mesh, V: np.ndarray, frame, op):
-        """``op`` for the next embedding round: the same object for an operator linear in ``r``,
-        else the operator's weights found anew at the vertices ``V`` (relative to ``frame``)."""
+    def _exact_after_round(self, mesh: Mesh, V: np.ndarray, frame) -> np.ndarray | None:
+        """``H`` at the vertices ``V`` (relative to ``frame``) as the operator's weights found anew
+        there would give it, for an operator that is not linear in ``r`` (None: keep ``op``)."""
         base = self._operator(mesh)
-        return base.linearised(V - frame.centre) if base.linearises and self.relinearise else op
+        return base.linearised_values(V - frame.centre) if base.linearises and self.relinearise else None
 
     def _embedding_operator(self, mesh: Mesh, frame):
         """The operator embedding uses: linear in ``r``, its weights found on ``mesh`` (eq 14's
@@ -342,8 +342,9 @@ class SPOA(Scheme):
         passes = 0
         # Outer rounds: the frame and the interval membership of the mesh being marked.
         # Inner passes: G1/G2 re-applied with H and σ recomputed, membership frozen.
+        exact = None  # after a round with eq 14's weights: H at the moved vertices, weights not yet found
         while passes < p["max_iterations"]:
-            r, theta, H, valid, member = self._members(V, frame, op, starts, w)
+            r, theta, H, valid, member = self._members(V, frame, op, starts, w, exact)
             idx = np.flatnonzero(member >= 0)
             j = member[idx]
             wj = w[j]
@@ -359,6 +360,8 @@ class SPOA(Scheme):
                 history.append(0)
                 converged = True
                 break
+            if exact is not None:  # another round: it needs the weights at V
+                op, exact = self._operator(mesh).linearised(V - frame.centre), None
             label = j.astype(np.int16) if starts.size < np.iinfo(np.int16).max else j
             order = np.argsort(label, kind="stable")  # 16-bit ints: numpy's radix sort
             idx, j, wj, d, value = idx[order], j[order], wj[order], d[order], value[order]
@@ -371,11 +374,12 @@ class SPOA(Scheme):
             history.extend(moved)
             H = state.H
             frame = self._frame(V, F, mesh.name)
-            # an operator that is not linear in r is linearised again at the moved vertices, so
-            # that the next round (and its convergence test) reads the marked mesh as detection will
-            op = self._relinearised(mesh, V, frame, op)
+            # an operator that is not linear in r is read again at the moved vertices, so that the
+            # convergence test reads the marked mesh as detection will; its weights there are found
+            # only if another round follows
+            exact = self._exact_after_round(mesh, V, frame)
         if not converged:  # the passes ran out: read the marked mesh in its own frame, as detection does
-            r, theta, H, valid, member = self._members(V, frame, op, starts, w)
+            r, theta, H, valid, member = self._members(V, frame, op, starts, w, exact)
             inside = np.flatnonzero(member >= 0)
             j, d = member[inside], r[inside] - H[inside]  # eq 16
             wj = w[j]
@@ -399,11 +403,15 @@ class SPOA(Scheme):
             compiled.record_numpy(mesh.n_vertices, time.perf_counter() - started)
         return marked, report
 
-    def _members(self, V: np.ndarray, frame, op, starts: np.ndarray, w: np.ndarray):
-        """``r``, θ, ``H``, the valid vertices and each vertex's labelled interval (−1: none) of a
-        mesh being marked, in ``frame``."""
+    def _members(self, V: np.ndarray, frame, op, starts: np.ndarray, w: np.ndarray,
+                 exact: np.ndarray | None = None):
+        """``r``, θ, ``H`` (``exact`` if given, else ``op``'s), the valid vertices and each vertex's
+        labelled interval (−1: none) of a mesh being marked, in ``frame``."""
         r, theta = frame.polar(V)
-        H = op.with_radii(V - frame.centre if op.uses_points else None, r)
+        if exact is not None:
+            H = exact.copy()
+        else:
+            H = op.with_radii(V - frame.centre if op.uses_points else None, r)
         member = self._membership(theta, r - H, op.valid, starts, w)  # eq 16 inside
         return r, theta, H, op.valid, member
 
