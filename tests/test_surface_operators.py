@@ -289,13 +289,14 @@ def test_literal_bezier_lies_inside_a_sphere():
     assert np.mean(h < R * (1 - 1e-4)) > 0.9  # biased inward
 
 
-def test_least_squares_bezier_passes_through_a_sphere():
+def test_least_squares_bezier_is_exact_on_a_sphere_about_the_centre():
+    """r over the directions is constant there: the fit is, and so is H."""
     R = 2.5
     V, F = _icosphere(R)
     H = build_operator("bezier", V, F)
     h = H(V)
     assert H.last_fallbacks == 0
-    assert np.abs(h - R).max() < 2e-3 * R  # far closer than the control-point patch
+    assert np.abs(h - R).max() < 1e-12 * R
     literal = build_operator("bezier", V, F, fit="control-points")(V)
     assert np.abs(h - R).mean() < 0.05 * np.abs(literal - R).mean()
 
@@ -327,15 +328,20 @@ def test_linearised_bezier_reproduces_h_and_stays_close_for_small_moves(small, f
     r = np.linalg.norm(P, axis=1)
     np.testing.assert_allclose(lin.with_radii(None, r), h, rtol=1e-9, atol=0)
     assert lin.W.indptr[-1] > 10 * V.shape[0]  # a patch reads many neighbours
-    # radial moves of a relative 1e-6: the fixed weights miss how the moved neighbours shift in the
-    # plane of the ray (a first-order effect), a small share of the move itself
     rng = np.random.default_rng(0)
-    step = 1e-6 * r * rng.normal(size=r.size)
-    exact = H(P * ((r + step) / r)[:, None])
-    error = np.abs(lin.with_radii(None, r + step) - exact)
-    response = np.abs(exact - h)  # what the moves did to H
-    assert np.percentile(error, 99) < 0.3 * np.percentile(response, 99)
-    assert np.median(error) < 0.1 * np.median(response)
+    for size in (1e-6, 1e-4):
+        step = size * r * rng.normal(size=r.size)
+        exact = H(P * ((r + step) / r)[:, None])
+        error = np.abs(lin.with_radii(None, r + step) - exact)
+        response = np.abs(exact - h)  # what the moves did to H
+        if fit == "least-squares":
+            # radial moves leave every direction, so every weight, as it was: exact to rounding
+            assert error.max() < 1e-12 * r.max() < 1e-3 * np.median(response)
+        else:
+            # the control points' in-plane positions move with them (a first-order effect), a
+            # small share of the move itself
+            assert np.percentile(error, 99) < 0.3 * np.percentile(response, 99)
+            assert np.median(error) < 0.1 * np.median(response)
 
 
 @pytest.mark.parametrize("mode", ["never", "always"])
@@ -429,7 +435,8 @@ def test_random_ellipsoid_is_recovered():
 
 @pytest.mark.parametrize("name", SURFACE)
 def test_exact_on_a_plane(name):
-    """A plane is a quadric and a Bezier patch of coplanar control points is planar."""
+    """A plane is a quadric; the Bezier patch (r over the directions from the centre) is not
+    exact there, r = d / cos, but within a few millionths over a field of view of ±14°."""
     n = 20
     g = np.linspace(-1.0, 1.0, n)
     X, Y = np.meshgrid(g, g, indexing="ij")
@@ -440,7 +447,7 @@ def test_exact_on_a_plane(name):
     h = H(V)
     assert H.last_fitted[_interior(n, 3)].all()
     np.testing.assert_allclose(h[H.last_fitted], np.linalg.norm(V, axis=1)[H.last_fitted],
-                               rtol=1e-10)
+                               rtol=1e-10 if name != "bezier" else 1e-5)
 
 
 # --- degenerate neighbourhoods and fallbacks -----------------------------------------

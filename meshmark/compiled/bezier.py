@@ -75,10 +75,9 @@ def _dot3(a0, a1, a2, b0, b1, b2):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom, coef, weights_out):
+def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, radius, xp, yp, mom, coef, weights_out):
     """The patch of vertex ``i`` over its ``m`` neighbours ``nbr[:m]``: ``(ok, H)``; with
-    ``want_weights`` the weights ``g_k`` go to ``weights_out[:m]`` and the along-ray coordinates
-    stay in ``along[:m]``."""
+    ``want_weights`` the weights ``g_k`` of ``H = Σ g_k r_k`` go to ``weights_out[:m]``."""
     if m < N_COEF:
         return False, 0.0
     p0, p1, p2 = points[i, 0], points[i, 1], points[i, 2]
@@ -102,9 +101,12 @@ def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom,
     for k in range(m):
         j = nbr[k]
         P0, P1, P2 = points[j, 0], points[j, 1], points[j, 2]
-        x[k] = _dot3(P0, P1, P2, a0, a1, a2)
-        y[k] = _dot3(P0, P1, P2, b0, b1, b2)
-        along[k] = _dot3(P0, P1, P2, u0, u1, u2)
+        depth = _dot3(P0, P1, P2, u0, u1, u2)
+        if not depth > 0:  # behind the plane through O: no central projection
+            return False, 0.0
+        x[k] = _dot3(P0, P1, P2, a0, a1, a2) / depth
+        y[k] = _dot3(P0, P1, P2, b0, b1, b2) / depth
+        radius[k] = np.sqrt(_dot3(P0, P1, P2, P0, P1, P2))
         spread += x[k] * x[k] + y[k] * y[k]
     f0 = _dot3(a0, a1, a2, axes[0, 0], axes[0, 1], axes[0, 2])
     f1 = _dot3(b0, b1, b2, axes[0, 0], axes[0, 1], axes[0, 2])
@@ -160,7 +162,7 @@ def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, along, xp, yp, mom,
             for b in range(GRID):
                 inner += yp[b, k] * coef[GRID * a + b]
             g += xp[a, k] * inner
-        h += g * along[k]
+        h += g * radius[k]
         if want_weights:
             weights_out[k] = g
     return True, h
@@ -174,9 +176,9 @@ def _buffers(width):
 
 @njit(cache=True, error_model="numpy")
 def patch_csr(points, axes, indptr, indices, rows, ridge, want_weights=True):
-    """The patch of each of ``rows`` over its CSR neighbours: ``(H, ok, weights, along)``, the
-    last two flat in the CSR order of ``rows``' neighbours (``indptr`` of ``rows`` in turn; empty
-    without ``want_weights``)."""
+    """The patch of each of ``rows`` over its CSR neighbours: ``(H, ok, weights)``, the weights
+    flat in the CSR order of ``rows``' neighbours (``indptr`` of ``rows`` in turn; empty without
+    ``want_weights``, zero where a row has no patch)."""
     c = rows.size
     width = 1
     total = 0
@@ -184,30 +186,27 @@ def patch_csr(points, axes, indptr, indices, rows, ridge, want_weights=True):
         size = indptr[rows[q] + 1] - indptr[rows[q]]
         width = max(width, size)
         total += size
-    x, y, along, xp, yp, mom, coef = _buffers(width)
+    x, y, radius, xp, yp, mom, coef = _buffers(width)
     H = np.zeros(c)
     ok = np.zeros(c, np.bool_)
     if not want_weights:
         total = 0
     weights = np.zeros(total)
-    along_out = np.zeros(total)
     base = 0
     for q in range(c):
         i = rows[q]
         lo = indptr[i]
         m = indptr[i + 1] - lo
-        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, want_weights, x, y, along, xp, yp, mom,
+        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, want_weights, x, y, radius, xp, yp, mom,
                        coef, weights[base:base + m])
         if good:
             H[q] = h
             ok[q] = True
-            if want_weights:
-                along_out[base:base + m] = along[:m]
         elif want_weights:
             weights[base:base + m] = 0.0
         if want_weights:
             base += m
-    return H, ok, weights, along_out
+    return H, ok, weights
 
 
 @njit(cache=True, error_model="numpy")
@@ -220,15 +219,15 @@ def patch_rings(points, axes, indptr, indices, depth, ridge):
     H = np.zeros(n)
     ok = np.zeros(n, np.bool_)
     width = 64
-    x, y, along, xp, yp, mom, coef = _buffers(width)
+    x, y, radius, xp, yp, mom, coef = _buffers(width)
     dummy = np.empty(0)
     for i in range(n):
         tail = _ring(indptr, indices, i, depth, seen, queue)
         m = tail - 1
         if m > width:
             width = 2 * m
-            x, y, along, xp, yp, mom, coef = _buffers(width)
-        good, h = _fit(points, axes, i, queue[1:tail], m, ridge, False, x, y, along, xp, yp, mom, coef,
+            x, y, radius, xp, yp, mom, coef = _buffers(width)
+        good, h = _fit(points, axes, i, queue[1:tail], m, ridge, False, x, y, radius, xp, yp, mom, coef,
                        dummy)
         H[i] = h
         ok[i] = good
@@ -236,13 +235,12 @@ def patch_rings(points, axes, indptr, indices, depth, ridge):
 
 
 @njit(cache=True, error_model="numpy")
-def linearised_csr(s_indptr, s_indices, rows, ok, weights, along, radii, fall, a_indptr, a_indices,
-                   inv_degree):
+def linearised_csr(s_indptr, s_indices, rows, ok, weights, fall, a_indptr, a_indices, inv_degree):
     """CSR of ``W`` (eq 14's patch weights held fixed): row ``rows[q]`` with ``ok[q]`` holds
-    ``weights · along / r`` over its support row (``weights``, ``along`` flat in the order of the
-    support rows of ``rows``, as :func:`patch_csr` gives them), a row with ``fall`` the ring-1
-    mean's ``1/deg`` over its ring-1 row, any other row nothing.  Columns ascend within rows
-    where the support's and the ring-1 rows do."""
+    ``weights`` over its support row (flat in the order of the support rows of ``rows``, as
+    :func:`patch_csr` gives them), a row with ``fall`` the ring-1 mean's ``1/deg`` over its ring-1
+    row, any other row nothing.  Columns ascend within rows where the support's and the ring-1
+    rows do."""
     n = s_indptr.size - 1
     length = np.zeros(n + 1, np.int64)
     for q in range(rows.size):
@@ -266,7 +264,7 @@ def linearised_csr(s_indptr, s_indices, rows, ok, weights, along, radii, fall, a
             for k in range(m):
                 j = s_indices[start + k]
                 indices[p + k] = j
-                data[p + k] = weights[base + k] * along[base + k] / radii[j]
+                data[p + k] = weights[base + k]
         base += m
     for i in range(n):
         if fall[i]:

@@ -52,12 +52,14 @@ class BezierOperator(NeighbourhoodOperator):
     axes as the principal axes of the projected neighbours) with 4×4 control points ordered as
     Fig. 2 orders them, and return the ``r`` of the ray's intersection with the patch (eq 14).
 
-    * ``fit="least-squares"`` (default): the control points lie on a regular 4×4 grid over the
-      box of the projected neighbours and their heights along the ray are fitted to *all*
-      the neighbours by least squares (:mod:`meshmark.bezier_fit`), with a small ridge on the
-      patch's cubic terms.  The patch then passes through the neighbours' surface, so ``d_r``
-      has no systematic sign, as SPOA's eq 19 assumes.  The ray meets the patch at its own
-      foot, so ``H`` is a weighted sum of the neighbours' coordinates along the ray.
+    * ``fit="least-squares"`` (default): the neighbours are projected from the centre onto the
+      plane perpendicular to the ray, the control points lie on a regular 4×4 grid over their
+      box, and the control points' ``r`` are fitted to the neighbours' ``r`` by least squares
+      (:mod:`meshmark.operators.bezier_fit`), with a small ridge on the patch's cubic terms:
+      the patch is ``r`` as a function of the direction.  It passes through the neighbours'
+      surface, so ``d_r`` has no systematic sign, as SPOA's eq 19 assumes, and it is exact on
+      a sphere about the centre.  The ray meets the patch at the grid's origin, so ``H`` is a
+      weighted sum of the neighbours' ``r`` with weights that only their directions set.
     * ``fit="control-points"``: the paper's literal construction.  The 16 neighbours nearest
       the ray are the control points; the intersection is found by Newton's method on
       ``(s, t)`` in ``[0, 1]²``, started from ``(½, ½)`` and from the parameters of the control
@@ -70,8 +72,9 @@ class BezierOperator(NeighbourhoodOperator):
     its ``H``.  Where the patch is undefined (fewer than 16 neighbours, the ray's foot outside
     their box, or no root) the vertex falls back to the ring-1 mean (eq 11).
 
-    Embedding moves vertices by a relative 1e-6…1e-4 of ``r``, so it uses the patch's weights
-    found once on the mesh to be marked (:meth:`linearised`); detection fits the suspect mesh.
+    Embedding moves vertices along their rays, so it uses the patch's weights found on the mesh
+    to be marked (:meth:`linearised`: exact for ``least-squares`` while the frame's centre stays,
+    and found again where it has moved); detection fits the suspect mesh.
     The least-squares fit runs compiled whenever numba can be imported (and
     ``MESHMARK_COMPILED`` is not ``never``).
 
@@ -185,11 +188,11 @@ class BezierOperator(NeighbourhoodOperator):
         counts = np.diff(self.support.indptr)
         return np.flatnonzero(self.valid & (counts >= self.min_neighbours))
 
-    # ---- the patch of every row: H, and the weights of H = Σ g·along --------------------
+    # ---- the patch of every row: H, and its weights on the neighbours' r ----------------
     def _patches(self, points: np.ndarray, want_weights: bool = True):
         """``(rows, H, entries)`` for the rows whose patch is defined; ``entries`` =
-        ``(row, neighbour, g, along)``, flat, for ``H[row] = Σ g·along`` (None without
-        ``want_weights``)."""
+        ``(row, neighbour, coefficient)``, flat, for ``H[row] = Σ coefficient · r[neighbour]``
+        (None without ``want_weights``)."""
         if self._kernel and not want_weights:
             from ..compiled.bezier import patch_rings
 
@@ -202,23 +205,25 @@ class BezierOperator(NeighbourhoodOperator):
         parts = [self._fit_rows(points, rows, self.axes) for rows in _row_chunks(counts, rows_all)]
         if not parts:
             none = np.zeros(0, np.int64)
-            return none, np.zeros(0), (none, none, np.zeros(0), np.zeros(0))
+            return none, np.zeros(0), (none, none, np.zeros(0))
         rows = np.concatenate([p[0] for p in parts])
         H = np.concatenate([p[1] for p in parts])
-        entries = tuple(np.concatenate([p[2][k] for p in parts]) for k in range(4))
+        entries = tuple(np.concatenate([p[2][k] for p in parts]) for k in range(3))
         return rows, H, entries
 
     def _fit_rows(self, points: np.ndarray, rows: np.ndarray, axes: np.ndarray):
         """One chunk of rows: ``(rows, H, entries)`` of those with a patch."""
         idx, mask = _padded_neighbours(self.support, rows)
         if self.fit == "least-squares":
-            H, weights, along, ok = patch_rows(points, idx, mask, rows, self.ridge, axes)
+            H, coefficients, ok = patch_rows(points, idx, mask, rows, self.ridge, axes)  # H = Σ g r
             used = mask & ok[:, None]
         else:
             H, weights, along, used, ok = self._control_point_rows(points, idx, mask, rows)
             used = used & ok[:, None]
+            with np.errstate(invalid="ignore", divide="ignore"):  # H = Σ w·along = Σ (w·along/r) r
+                coefficients = weights * along / norms(points)[idx]
         row_of = np.broadcast_to(rows[:, None], idx.shape)
-        return rows[ok], H[ok], (row_of[used], idx[used].astype(np.int64), weights[used], along[used])
+        return rows[ok], H[ok], (row_of[used], idx[used].astype(np.int64), coefficients[used])
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """``H`` of every vertex from positions relative to the frame centre, (n,).
@@ -242,21 +247,21 @@ class BezierOperator(NeighbourhoodOperator):
     def linearised(self, points: np.ndarray) -> NeighbourhoodOperator:
         """The operator ``H = W r`` with the patch weights found at ``points`` (eq 12–14), fixed.
 
-        Row ``i`` of ``W`` holds ``g_k · along_k / r_k`` for the neighbours ``k`` of the patch
-        of vertex ``i`` (``along_k = r_k (u_k · u_i)``: a neighbour's direction does not change
-        when it moves along its ray, and its weight hardly does), or the ring-1 mean's
-        ``1/deg`` where the vertex falls back to eq 11.  ``W r = H(points)`` at ``points``.
+        Row ``i`` of ``W`` holds the weights ``g_k`` of the neighbours ``k`` of the patch of
+        vertex ``i`` (``least-squares``: they depend only on the neighbours' directions from the
+        centre, which moving a vertex along its ray leaves as they are; ``control-points``:
+        ``w_k · along_k / r_k``, ``along_k = r_k (u_k · u_i)``, nearly as fixed), or the ring-1
+        mean's ``1/deg`` where the vertex falls back to eq 11.  ``W r = H(points)`` at
+        ``points``.
         """
         points = np.asarray(points, dtype=np.float64)
         if self._kernel:
             return self._linearised_compiled(points)
-        rows, _, (row_of, neighbour, weights, along) = self._patches(points)
+        rows, _, (row_of, neighbour, data) = self._patches(points)
         n = points.shape[0]
         fitted = self._record_fitted(rows, n)
         falls = np.flatnonzero(self.valid & ~fitted)
         mean = self._fallback.radial_weights_t.T.tocsr()[falls].tocoo()  # eq 11 rows
-        with np.errstate(invalid="ignore", divide="ignore"):
-            data = weights * along / norms(points)[neighbour]
         W = sp.csr_matrix(
             (np.concatenate([data, mean.data]),
              (np.concatenate([row_of, falls[mean.row]]), np.concatenate([neighbour, mean.col]))),
@@ -275,7 +280,7 @@ class BezierOperator(NeighbourhoodOperator):
 
             rows_all = self._candidates()
             S = self.support
-            h, ok, _, _ = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge, False)
+            h, ok, _ = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge, False)
             rows, h = rows_all[ok], h[ok]
         else:
             rows, h, _ = self._patches(points, want_weights=False)
@@ -290,13 +295,13 @@ class BezierOperator(NeighbourhoodOperator):
 
         rows_all = self._candidates()
         S = self.support
-        _, ok, weights, along = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge)
+        _, ok, weights = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge)
         n = points.shape[0]
         fitted = self._record_fitted(rows_all[ok], n)
         ring1 = self._fallback.support
         indptr, indices, data = linearised_csr(
-            S.indptr, S.indices, rows_all, ok, weights, along, norms(points), self.valid & ~fitted,
-            ring1.indptr, ring1.indices, self._fallback.inverse_degree,
+            S.indptr, S.indices, rows_all, ok, weights, self.valid & ~fitted, ring1.indptr, ring1.indices,
+            self._fallback.inverse_degree,
         )
         if indptr[-1] < np.iinfo(np.int32).max:
             indptr = indptr.astype(np.int32)  # as scipy's own CSR

@@ -1,24 +1,25 @@
 """The least-squares Bezier patch of eq 12–14, vectorised over vertices (numpy).
 
 For each vertex ``i`` the neighbours ``P_k`` (connectivity depth 3, the vertex excluded) are
-expressed in the frame of the ray from the centre ``O`` through the vertex: ``along_k = P_k·u``
-along the ray and ``(X_k, Y_k)`` in the plane perpendicular to it, ``X`` along the mesh's
-principal axis projected onto that plane (the meridian; the paper orders the control points in
-the ``(x, y)`` plane of the aligned object), in units of the neighbours' RMS distance from the ray.
-Over the box of the projected neighbours, a bicubic Bezier patch (eq 12, Bernstein polynomials
-eq 13) has its 4×4 control points on a regular grid (the paper's ordering, Fig. 2: by ``x``
-into four sets of four, each by ``y``) and heights along the ray.  The heights are fitted to
-the neighbours by least squares.  The patch is a tensor-product cubic polynomial in ``(X, Y)``,
-so the fit is computed in that power basis (the same 16-dimensional space; the control points
-are a fixed linear map of its coefficients), with a small ridge on the cubic terms, which keeps
-the 16 coefficients determined where the neighbours leave part of the box empty and vanishes
-on biquadratic patches (so it adds no bias on curved surfaces).  The ray meets the patch at its
-own foot, ``X = Y = 0``, and ``H`` is the patch's height there: the ``r`` of the intersection
-(eq 14).
+seen from the centre ``O`` along the ray through the vertex, direction ``u``: each is projected
+centrally onto the plane perpendicular to the ray at unit distance from ``O``, giving
+``(x_k, y_k) = (P_k·a, P_k·b) / (P_k·u)``, and carries its distance ``r_k = |P_k|`` from ``O``.
+``X`` follows the mesh's principal axis projected onto that plane (the meridian; the paper orders
+the control points in the ``(x, y)`` plane of the aligned object), in units of the projected
+neighbours' RMS distance from the ray.  Over their box, a bicubic Bezier patch (eq 12, Bernstein
+polynomials eq 13) has its 4×4 control points on a regular grid (the paper's ordering, Fig. 2:
+by ``x`` into four sets of four, each by ``y``), each with an ``r``: the patch is ``r`` as a
+function of the direction around ``u``, fitted to the neighbours by least squares.  It is a
+tensor-product cubic polynomial in ``(X, Y)``, so the fit is computed in that power basis (the
+same 16-dimensional space; the control points are a fixed linear map of its coefficients), with a
+small ridge on the cubic terms, which keeps the 16 coefficients determined where the neighbours
+leave part of the box empty and vanishes on biquadratic patches.  The ray is the direction
+``X = Y = 0``, so it meets the patch where the patch's ``r`` is its constant term: ``H``, the
+``r`` of the intersection (eq 14).  A sphere about ``O`` is reproduced exactly.
 
-The heights enter linearly, so ``H = Σ_k g_k · along_k`` with weights ``g_k`` that depend only
-on where the neighbours lie in the plane; :func:`patch_rows` returns them, so that an
-embedding, which moves vertices radially by a relative 1e-6…1e-4, can keep them fixed.
+``H = Σ_k g_k · r_k``, with weights ``g_k`` that depend only on the neighbours' directions from
+``O``; an embedding moves vertices along those directions, so ``H`` is exactly linear in the
+``r`` it moves (as long as ``O`` stays where it is).  :func:`patch_rows` returns the weights.
 
 Every sum runs over the neighbours in their order and every matrix step is written out, so
 that the compiled twin (:mod:`meshmark.compiled.bezier`) repeats the same arithmetic and gives
@@ -116,12 +117,11 @@ def patch_rows(points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.n
     H : (c,)
         ``r`` of the ray's intersection with the patch (eq 14); meaningless where not ``ok``.
     weights : (c, K)
-        ``g_k``: ``H = Σ_k g_k · along_k``.
-    along : (c, K)
-        The neighbours' coordinates along the ray.
+        ``g_k``: ``H = Σ_k g_k · r_k``, ``r_k`` the neighbours' distances from ``O``.
     ok : (c,) bool
-        Rows whose patch is defined: at least 16 neighbours, the ray's foot strictly inside
-        their box, and positive-definite normal equations.
+        Rows whose patch is defined: at least 16 neighbours, all in front of the plane through
+        ``O`` perpendicular to the ray, the ray's foot strictly inside their box, and
+        positive-definite normal equations.
     """
     c, K = idx.shape
     p = points[rows]
@@ -132,9 +132,15 @@ def patch_rows(points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.n
     live = mask.astype(np.float64)
     P = np.where(mask[..., None], points[idx], 0.0)
     P0, P1, P2 = P[..., 0], P[..., 1], P[..., 2]
-    x = _dot3(P0, P1, P2, a0[:, None], a1[:, None], a2[:, None])
-    y = _dot3(P0, P1, P2, b0[:, None], b1[:, None], b2[:, None])
-    along = _dot3(P0, P1, P2, u0[:, None], u1[:, None], u2[:, None])
+    # the central projection of each neighbour onto the plane at unit distance along the ray,
+    # and its r: the patch is r over the directions around u
+    depth = _dot3(P0, P1, P2, u0[:, None], u1[:, None], u2[:, None])
+    ahead = np.where(mask, depth > 0, True).all(axis=1)
+    depth = np.where(mask, depth, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x = _dot3(P0, P1, P2, a0[:, None], a1[:, None], a2[:, None]) / depth
+        y = _dot3(P0, P1, P2, b0[:, None], b1[:, None], b2[:, None]) / depth
+    radius = np.sqrt(_dot3(P0, P1, P2, P0, P1, P2))
     count = mask.sum(axis=1).astype(np.float64)
     cos, sin = _grid_direction(axes, (a0, a1, a2), (b0, b1, b2))
     spread = np.zeros(c)
@@ -146,7 +152,7 @@ def patch_rows(points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.n
     Y = (cos[:, None] * y - sin[:, None] * x) * unit[:, None]
     inside = ((np.where(mask, X, np.inf).min(axis=1) < 0) & (np.where(mask, X, -np.inf).max(axis=1) > 0)
               & (np.where(mask, Y, np.inf).min(axis=1) < 0) & (np.where(mask, Y, -np.inf).max(axis=1) > 0))
-    ok = (count >= N_COEF) & inside & np.isfinite(r) & (r > 0) & np.isfinite(unit)
+    ok = (count >= N_COEF) & inside & ahead & np.isfinite(r) & (r > 0) & np.isfinite(unit)
     X = np.where(mask & ok[:, None], X, 0.0)
     Y = np.where(mask & ok[:, None], Y, 0.0)
     xs = [v * live for v in _powers(X)]
@@ -175,8 +181,8 @@ def patch_rows(points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.n
         weights = weights + xs[i] * inner
     H = np.zeros(c)
     for k in range(K):
-        H = H + weights[:, k] * along[:, k]
-    return H, weights, along, ok
+        H = H + weights[:, k] * radius[:, k]
+    return H, weights, ok
 
 
 def _first_column_of_inverse(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
