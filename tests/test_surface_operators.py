@@ -289,14 +289,19 @@ def test_literal_bezier_lies_inside_a_sphere():
     assert np.mean(h < R * (1 - 1e-4)) > 0.9  # biased inward
 
 
-def test_least_squares_bezier_is_exact_on_a_sphere_about_the_centre():
-    """r over the directions is constant there: the fit is, and so is H."""
+@pytest.mark.parametrize("projection", ["orthogonal", "central"])
+def test_least_squares_bezier_passes_through_a_sphere(projection):
+    """r over the directions (central) is constant on a sphere about the centre, so the fit is
+    exact; heights along the ray (orthogonal) leave the sphere's quartic terms out."""
     R = 2.5
     V, F = _icosphere(R)
-    H = build_operator("bezier", V, F)
+    H = build_operator("bezier", V, F, projection=projection)
     h = H(V)
     assert H.last_fallbacks == 0
-    assert np.abs(h - R).max() < 1e-12 * R
+    if projection == "central":
+        assert np.abs(h - R).max() < 1e-12 * R
+    else:
+        assert 1e-6 * R < np.abs(h - R).max() < 2e-3 * R  # far closer than the control-point patch
     literal = build_operator("bezier", V, F, fit="control-points")(V)
     assert np.abs(h - R).mean() < 0.05 * np.abs(literal - R).mean()
 
@@ -316,12 +321,25 @@ def test_least_squares_bezier_is_unbiased_where_the_literal_patch_is_not(name):
         assert (abs(share - 0.5) <= 0.03 and abs(bias) <= 0.05) == balanced, (fit, share, bias)
 
 
-@pytest.mark.parametrize("fit", bz.BEZIER_FITS)
-def test_linearised_bezier_reproduces_h_and_stays_close_for_small_moves(small, fit):
+def test_the_central_projection_balances_the_small_bunny_where_heights_along_the_ray_do_not():
+    from meshmark.frame import canonical_frame
+
+    mesh = data.load("bunny-small")
+    points = mesh.vertices - canonical_frame(mesh.vertices, mesh.faces).centre
+    r = np.linalg.norm(points, axis=1)
+    for projection, balanced in (("central", True), ("orthogonal", False)):
+        d = r - build_operator("bezier", mesh.vertices, mesh.faces, projection=projection)(points)
+        share, bias = np.mean(d > 0), d.mean() / np.sqrt(np.mean(d * d))
+        assert (abs(share - 0.5) <= 0.03 and abs(bias) <= 0.05) == balanced, (projection, share, bias)
+
+
+@pytest.mark.parametrize("fit, projection", [("least-squares", "orthogonal"), ("least-squares", "central"),
+                                             ("control-points", "orthogonal")])
+def test_linearised_bezier_reproduces_h_and_stays_close_for_small_moves(small, fit, projection):
     from meshmark.operators import LinearisedOperator
 
     V, F, P = small
-    H = build_operator("bezier", V, F, fit=fit)
+    H = build_operator("bezier", V, F, fit=fit, projection=projection)
     h = H(P)
     lin = H.linearised(P)
     assert isinstance(lin, LinearisedOperator) and lin.radial_weights_t is not None
@@ -334,25 +352,26 @@ def test_linearised_bezier_reproduces_h_and_stays_close_for_small_moves(small, f
         exact = H(P * ((r + step) / r)[:, None])
         error = np.abs(lin.with_radii(None, r + step) - exact)
         response = np.abs(exact - h)  # what the moves did to H
-        if fit == "least-squares":
+        if projection == "central":
             # radial moves leave every direction, so every weight, as it was: exact to rounding
             assert error.max() < 1e-12 * r.max() < 1e-3 * np.median(response)
         else:
-            # the control points' in-plane positions move with them (a first-order effect), a
-            # small share of the move itself
+            # the fixed weights miss how the moved neighbours shift in the plane of the ray (a
+            # first-order effect), a small share of the move itself
             assert np.percentile(error, 99) < 0.3 * np.percentile(response, 99)
             assert np.median(error) < 0.1 * np.median(response)
 
 
+@pytest.mark.parametrize("projection", bz.BEZIER_PROJECTIONS)
 @pytest.mark.parametrize("mode", ["never", "always"])
-def test_bezier_values_without_weights_are_the_linearisations(small, mode, monkeypatch):
+def test_bezier_values_without_weights_are_the_linearisations(small, mode, projection, monkeypatch):
     """The embedding reads H at the moved vertices without the weights; it is what the weights found
     there give (to rounding), and the vertices that fall back are the same."""
     if mode == "always":
         pytest.importorskip("numba")
     monkeypatch.setenv("MESHMARK_COMPILED", mode)
     V, F, P = small
-    H = build_operator("bezier", V, F)
+    H = build_operator("bezier", V, F, projection=projection)
     values = H.linearised_values(P)
     fitted = H.last_fitted.copy()
     lin = H.linearised(P)
@@ -360,7 +379,8 @@ def test_bezier_values_without_weights_are_the_linearisations(small, mode, monke
     np.testing.assert_allclose(values, lin.with_radii(None, np.linalg.norm(P, axis=1)), rtol=1e-12, atol=0)
 
 
-def test_compiled_and_numpy_bezier_agree(small, monkeypatch):
+@pytest.mark.parametrize("projection", bz.BEZIER_PROJECTIONS)
+def test_compiled_and_numpy_bezier_agree(small, projection, monkeypatch):
     """The embedding weights are the same bits; H from the compiled search differs in the last bits
     (the neighbours are summed in another order)."""
     pytest.importorskip("numba")
@@ -368,7 +388,7 @@ def test_compiled_and_numpy_bezier_agree(small, monkeypatch):
     out = {}
     for mode in ("never", "always"):
         monkeypatch.setenv("MESHMARK_COMPILED", mode)
-        H = build_operator("bezier", V, F)
+        H = build_operator("bezier", V, F, projection=projection)
         out[mode] = H(P), H.linearised(P).W, H.support
     (h0, W0, S0), (h1, W1, S1) = out["never"], out["always"]
     assert (S0 != S1).nnz == 0
@@ -433,21 +453,23 @@ def test_random_ellipsoid_is_recovered():
     np.testing.assert_allclose(h[fitted], np.linalg.norm(V, axis=1)[fitted], rtol=1e-7)
 
 
-@pytest.mark.parametrize("name", SURFACE)
-def test_exact_on_a_plane(name):
-    """A plane is a quadric; the Bezier patch (r over the directions from the centre) is not
-    exact there, r = d / cos, but within a few millionths over a field of view of ±14°."""
+@pytest.mark.parametrize("name, params", [("quadric", {}), ("bezier", {}),
+                                          ("bezier", {"projection": "central"})])
+def test_exact_on_a_plane(name, params):
+    """A plane is a quadric and a Bezier patch of coplanar control points is planar; r over the
+    directions from the centre (the central projection) is not, r = d / cos, but comes within a
+    few millionths over a field of view of ±14°."""
     n = 20
     g = np.linspace(-1.0, 1.0, n)
     X, Y = np.meshgrid(g, g, indexing="ij")
     V = np.c_[X.ravel(), Y.ravel(), np.full(n * n, 4.0)]
     V[:, :2] += np.random.default_rng(0).normal(scale=0.01, size=(n * n, 2))  # irregular
     V = V @ _rotation(np.random.default_rng(1)).T
-    H = build_operator(name, V, _grid_faces(n))
+    H = build_operator(name, V, _grid_faces(n), **params)
     h = H(V)
     assert H.last_fitted[_interior(n, 3)].all()
     np.testing.assert_allclose(h[H.last_fitted], np.linalg.norm(V, axis=1)[H.last_fitted],
-                               rtol=1e-10 if name != "bezier" else 1e-5)
+                               rtol=1e-5 if params else 1e-10)
 
 
 # --- degenerate neighbourhoods and fallbacks -----------------------------------------

@@ -75,9 +75,10 @@ def _dot3(a0, a1, a2, b0, b1, b2):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, radius, xp, yp, mom, coef, weights_out):
+def _fit(points, axes, i, nbr, m, ridge, central, want_weights, x, y, height, xp, yp, mom, coef, weights_out):
     """The patch of vertex ``i`` over its ``m`` neighbours ``nbr[:m]``: ``(ok, H)``; with
-    ``want_weights`` the weights ``g_k`` of ``H = Σ g_k r_k`` go to ``weights_out[:m]``."""
+    ``want_weights`` the weights ``g_k`` of ``H = Σ g_k height_k`` go to ``weights_out[:m]``, and
+    the heights (along the ray, or ``central``: the neighbours' ``r``) stay in ``height[:m]``."""
     if m < N_COEF:
         return False, 0.0
     p0, p1, p2 = points[i, 0], points[i, 1], points[i, 2]
@@ -102,11 +103,16 @@ def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, radius, xp, yp, mom
         j = nbr[k]
         P0, P1, P2 = points[j, 0], points[j, 1], points[j, 2]
         depth = _dot3(P0, P1, P2, u0, u1, u2)
-        if not depth > 0:  # behind the plane through O: no central projection
-            return False, 0.0
-        x[k] = _dot3(P0, P1, P2, a0, a1, a2) / depth
-        y[k] = _dot3(P0, P1, P2, b0, b1, b2) / depth
-        radius[k] = np.sqrt(_dot3(P0, P1, P2, P0, P1, P2))
+        x[k] = _dot3(P0, P1, P2, a0, a1, a2)
+        y[k] = _dot3(P0, P1, P2, b0, b1, b2)
+        if central:
+            if not depth > 0:  # behind the plane through O: no central projection
+                return False, 0.0
+            x[k] = x[k] / depth
+            y[k] = y[k] / depth
+            height[k] = np.sqrt(_dot3(P0, P1, P2, P0, P1, P2))
+        else:
+            height[k] = depth
         spread += x[k] * x[k] + y[k] * y[k]
     f0 = _dot3(a0, a1, a2, axes[0, 0], axes[0, 1], axes[0, 2])
     f1 = _dot3(b0, b1, b2, axes[0, 0], axes[0, 1], axes[0, 2])
@@ -162,7 +168,7 @@ def _fit(points, axes, i, nbr, m, ridge, want_weights, x, y, radius, xp, yp, mom
             for b in range(GRID):
                 inner += yp[b, k] * coef[GRID * a + b]
             g += xp[a, k] * inner
-        h += g * radius[k]
+        h += g * height[k]
         if want_weights:
             weights_out[k] = g
     return True, h
@@ -175,10 +181,10 @@ def _buffers(width):
 
 
 @njit(cache=True, error_model="numpy")
-def patch_csr(points, axes, indptr, indices, rows, ridge, want_weights=True):
-    """The patch of each of ``rows`` over its CSR neighbours: ``(H, ok, weights)``, the weights
-    flat in the CSR order of ``rows``' neighbours (``indptr`` of ``rows`` in turn; empty without
-    ``want_weights``, zero where a row has no patch)."""
+def patch_csr(points, axes, indptr, indices, rows, ridge, central, want_weights=True):
+    """The patch of each of ``rows`` over its CSR neighbours: ``(H, ok, weights, heights)``, the
+    last two flat in the CSR order of ``rows``' neighbours (``indptr`` of ``rows`` in turn; empty
+    without ``want_weights``, zero where a row has no patch)."""
     c = rows.size
     width = 1
     total = 0
@@ -186,31 +192,34 @@ def patch_csr(points, axes, indptr, indices, rows, ridge, want_weights=True):
         size = indptr[rows[q] + 1] - indptr[rows[q]]
         width = max(width, size)
         total += size
-    x, y, radius, xp, yp, mom, coef = _buffers(width)
+    x, y, height, xp, yp, mom, coef = _buffers(width)
     H = np.zeros(c)
     ok = np.zeros(c, np.bool_)
     if not want_weights:
         total = 0
     weights = np.zeros(total)
+    heights = np.zeros(total)
     base = 0
     for q in range(c):
         i = rows[q]
         lo = indptr[i]
         m = indptr[i + 1] - lo
-        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, want_weights, x, y, radius, xp, yp, mom,
-                       coef, weights[base:base + m])
+        good, h = _fit(points, axes, i, indices[lo:lo + m], m, ridge, central, want_weights, x, y, height, xp,
+                       yp, mom, coef, weights[base:base + m])
         if good:
             H[q] = h
             ok[q] = True
+            if want_weights:
+                heights[base:base + m] = height[:m]
         elif want_weights:
             weights[base:base + m] = 0.0
         if want_weights:
             base += m
-    return H, ok, weights
+    return H, ok, weights, heights
 
 
 @njit(cache=True, error_model="numpy")
-def patch_rings(points, axes, indptr, indices, depth, ridge):
+def patch_rings(points, axes, indptr, indices, depth, ridge, central):
     """``H`` of every vertex from the patch over its depth-``depth`` neighbours, searched from the
     ring-1 CSR: ``(H, ok)`` (no weights, no neighbour lists kept)."""
     n = indptr.size - 1
@@ -219,25 +228,27 @@ def patch_rings(points, axes, indptr, indices, depth, ridge):
     H = np.zeros(n)
     ok = np.zeros(n, np.bool_)
     width = 64
-    x, y, radius, xp, yp, mom, coef = _buffers(width)
+    x, y, height, xp, yp, mom, coef = _buffers(width)
     dummy = np.empty(0)
     for i in range(n):
         tail = _ring(indptr, indices, i, depth, seen, queue)
         m = tail - 1
         if m > width:
             width = 2 * m
-            x, y, radius, xp, yp, mom, coef = _buffers(width)
-        good, h = _fit(points, axes, i, queue[1:tail], m, ridge, False, x, y, radius, xp, yp, mom, coef,
-                       dummy)
+            x, y, height, xp, yp, mom, coef = _buffers(width)
+        good, h = _fit(points, axes, i, queue[1:tail], m, ridge, central, False, x, y, height, xp, yp, mom,
+                       coef, dummy)
         H[i] = h
         ok[i] = good
     return H, ok
 
 
 @njit(cache=True, error_model="numpy")
-def linearised_csr(s_indptr, s_indices, rows, ok, weights, fall, a_indptr, a_indices, inv_degree):
+def linearised_csr(s_indptr, s_indices, rows, ok, weights, heights, radii, central, fall, a_indptr, a_indices,
+                   inv_degree):
     """CSR of ``W`` (eq 14's patch weights held fixed): row ``rows[q]`` with ``ok[q]`` holds
-    ``weights`` over its support row (flat in the order of the support rows of ``rows``, as
+    ``weights · heights / r`` (``central``: ``weights``, the heights being the ``r``) over its
+    support row (``weights``, ``heights`` flat in the order of the support rows of ``rows``, as
     :func:`patch_csr` gives them), a row with ``fall`` the ring-1 mean's ``1/deg`` over its ring-1
     row, any other row nothing.  Columns ascend within rows where the support's and the ring-1
     rows do."""
@@ -264,7 +275,10 @@ def linearised_csr(s_indptr, s_indices, rows, ok, weights, fall, a_indptr, a_ind
             for k in range(m):
                 j = s_indices[start + k]
                 indices[p + k] = j
-                data[p + k] = weights[base + k]
+                if central:
+                    data[p + k] = weights[base + k]
+                else:
+                    data[p + k] = weights[base + k] * heights[base + k] / radii[j]
         base += m
     for i in range(n):
         if fall[i]:

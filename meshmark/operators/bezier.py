@@ -41,6 +41,9 @@ def _bernstein3(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 #: ``least-squares``: the patch fitted to the neighbours (the default); ``control-points``: the
 #: neighbours themselves as control points, the paper's literal construction (biased inward)
 BEZIER_FITS = ("least-squares", "control-points")
+#: the least-squares patch's chart: heights along the ray over the orthogonal projection (the
+#: default), or ``r`` over the central projection from the frame's centre
+BEZIER_PROJECTIONS = ("orthogonal", "central")
 
 
 @register_operator("bezier")
@@ -52,14 +55,16 @@ class BezierOperator(NeighbourhoodOperator):
     axes as the principal axes of the projected neighbours) with 4×4 control points ordered as
     Fig. 2 orders them, and return the ``r`` of the ray's intersection with the patch (eq 14).
 
-    * ``fit="least-squares"`` (default): the neighbours are projected from the centre onto the
-      plane perpendicular to the ray, the control points lie on a regular 4×4 grid over their
-      box, and the control points' ``r`` are fitted to the neighbours' ``r`` by least squares
-      (:mod:`meshmark.operators.bezier_fit`), with a small ridge on the patch's cubic terms:
-      the patch is ``r`` as a function of the direction.  It passes through the neighbours'
-      surface, so ``d_r`` has no systematic sign, as SPOA's eq 19 assumes, and it is exact on
-      a sphere about the centre.  The ray meets the patch at the grid's origin, so ``H`` is a
-      weighted sum of the neighbours' ``r`` with weights that only their directions set.
+    * ``fit="least-squares"`` (default): the control points lie on a regular 4×4 grid over the
+      box of the projected neighbours and their heights are fitted to *all* the neighbours by
+      least squares (:mod:`meshmark.operators.bezier_fit`), with a small ridge on the patch's
+      cubic terms.  The patch then passes through the neighbours' surface, so ``d_r`` has no
+      systematic sign, as SPOA's eq 19 assumes.  The ray meets the patch at the grid's origin,
+      so ``H`` is a weighted sum of the neighbours' heights.  ``projection="orthogonal"``
+      (default): heights along the ray over the plane perpendicular to it, exact on a plane;
+      ``projection="central"``: the neighbours' ``r`` over their projection from the centre,
+      exact on a sphere about the centre, with weights that only the neighbours' directions set
+      (the sign balance and the two projections' Table 2 are compared in ``docs/method.md``).
     * ``fit="control-points"``: the paper's literal construction.  The 16 neighbours nearest
       the ray are the control points; the intersection is found by Newton's method on
       ``(s, t)`` in ``[0, 1]²``, started from ``(½, ½)`` and from the parameters of the control
@@ -72,9 +77,10 @@ class BezierOperator(NeighbourhoodOperator):
     its ``H``.  Where the patch is undefined (fewer than 16 neighbours, the ray's foot outside
     their box, or no root) the vertex falls back to the ring-1 mean (eq 11).
 
-    Embedding moves vertices along their rays, so it uses the patch's weights found on the mesh
-    to be marked (:meth:`linearised`: exact for ``least-squares`` while the frame's centre stays,
-    and found again where it has moved); detection fits the suspect mesh.
+    Embedding moves vertices along their rays by a relative 1e-6…1e-4, so it uses the patch's
+    weights found on the mesh to be marked (:meth:`linearised`; exact for the central projection
+    while the frame's centre stays), read anew where the vertices have moved; detection fits the
+    suspect mesh.
     The least-squares fit runs compiled whenever numba can be imported (and
     ``MESHMARK_COMPILED`` is not ``never``).
 
@@ -84,6 +90,8 @@ class BezierOperator(NeighbourhoodOperator):
     depth : int
         Connectivity depth of the neighbourhood (3 as in the paper).
     fit : {"least-squares", "control-points"}
+    projection : {"orthogonal", "central"}
+        ``least-squares``: the chart the patch is fitted in.
     ridge : float
         ``least-squares``: weight of the ridge on the cubic terms, relative to the mean
         diagonal of the normal equations (0 = none).
@@ -115,6 +123,9 @@ class BezierOperator(NeighbourhoodOperator):
               low=1),
         param("fit", "str", "least-squares: the patch fitted to the neighbours; control-points: the paper's "
               "literal construction", choices=BEZIER_FITS),
+        param("projection", "str", "least-squares: orthogonal: heights along the ray over the plane "
+              "perpendicular to it; central: r over the neighbours' projection from the centre",
+              choices=BEZIER_PROJECTIONS),
         param("ridge", "float", "least-squares: weight of the ridge on the cubic terms (0: none)", low=0,
               high=1000),
         param("max_iterations", "int", "control-points: Newton iterations per start", low=1),
@@ -128,12 +139,16 @@ class BezierOperator(NeighbourhoodOperator):
         faces: np.ndarray,
         depth: int = 3,
         fit: str = "least-squares",
+        projection: str = "orthogonal",
         ridge: float = 1e-3,
         max_iterations: int = 30,
         tolerance: float = 1e-10,
     ) -> None:
         if fit not in BEZIER_FITS:
             raise ConfigError(f"bezier operator: fit must be one of {', '.join(BEZIER_FITS)}; got {fit!r}")
+        if projection not in BEZIER_PROJECTIONS:
+            raise ConfigError(f"bezier operator: projection must be one of {', '.join(BEZIER_PROJECTIONS)}; "
+                              f"got {projection!r}")
         if not isinstance(depth, (int, np.integer)) or isinstance(depth, bool) or depth < 1:
             raise ConfigError(f"bezier operator: depth must be an integer >= 1, got {depth!r}")
         if not _is_real(ridge) or not 0 <= ridge <= 1e3:
@@ -145,6 +160,8 @@ class BezierOperator(NeighbourhoodOperator):
         if not _is_real(tolerance) or not 0 < tolerance < 1:
             raise ConfigError(f"bezier operator: tolerance must be in (0, 1), got {tolerance!r}")
         self.fit = fit
+        self.projection = projection
+        self.central = projection == "central"
         self.depth = int(depth)
         self.ridge = float(ridge)
         self.max_iterations = int(max_iterations)
@@ -197,7 +214,8 @@ class BezierOperator(NeighbourhoodOperator):
             from ..compiled.bezier import patch_rings
 
             ring1 = self._fallback.support
-            H, ok = patch_rings(points, self.axes, ring1.indptr, ring1.indices, self.depth, self.ridge)
+            H, ok = patch_rings(points, self.axes, ring1.indptr, ring1.indices, self.depth, self.ridge,
+                                self.central)
             rows = np.flatnonzero(ok & self.valid)
             return rows, H[rows], None
         rows_all = self._candidates()  # numpy; the compiled weights are :meth:`_linearised_compiled`'s
@@ -215,8 +233,13 @@ class BezierOperator(NeighbourhoodOperator):
         """One chunk of rows: ``(rows, H, entries)`` of those with a patch."""
         idx, mask = _padded_neighbours(self.support, rows)
         if self.fit == "least-squares":
-            H, coefficients, ok = patch_rows(points, idx, mask, rows, self.ridge, axes)  # H = Σ g r
+            H, weights, heights, ok = patch_rows(points, idx, mask, rows, self.ridge, axes, self.central)
             used = mask & ok[:, None]
+            if self.central:  # H = Σ g r
+                coefficients = weights
+            else:  # H = Σ g·along = Σ (g·along/r) r
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    coefficients = weights * heights / norms(points)[idx]
         else:
             H, weights, along, used, ok = self._control_point_rows(points, idx, mask, rows)
             used = used & ok[:, None]
@@ -247,12 +270,11 @@ class BezierOperator(NeighbourhoodOperator):
     def linearised(self, points: np.ndarray) -> NeighbourhoodOperator:
         """The operator ``H = W r`` with the patch weights found at ``points`` (eq 12–14), fixed.
 
-        Row ``i`` of ``W`` holds the weights ``g_k`` of the neighbours ``k`` of the patch of
-        vertex ``i`` (``least-squares``: they depend only on the neighbours' directions from the
-        centre, which moving a vertex along its ray leaves as they are; ``control-points``:
-        ``w_k · along_k / r_k``, ``along_k = r_k (u_k · u_i)``, nearly as fixed), or the ring-1
-        mean's ``1/deg`` where the vertex falls back to eq 11.  ``W r = H(points)`` at
-        ``points``.
+        Row ``i`` of ``W`` holds ``g_k · along_k / r_k`` for the neighbours ``k`` of the patch
+        of vertex ``i`` (``along_k = r_k (u_k · u_i)``: a neighbour's direction does not change
+        when it moves along its ray, and its weight hardly does; ``projection="central"``:
+        ``g_k`` itself, which only the directions set), or the ring-1 mean's ``1/deg`` where the
+        vertex falls back to eq 11.  ``W r = H(points)`` at ``points``.
         """
         points = np.asarray(points, dtype=np.float64)
         if self._kernel:
@@ -280,7 +302,8 @@ class BezierOperator(NeighbourhoodOperator):
 
             rows_all = self._candidates()
             S = self.support
-            h, ok, _ = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge, False)
+            h, ok, _, _ = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge,
+                                    self.central, False)
             rows, h = rows_all[ok], h[ok]
         else:
             rows, h, _ = self._patches(points, want_weights=False)
@@ -295,13 +318,14 @@ class BezierOperator(NeighbourhoodOperator):
 
         rows_all = self._candidates()
         S = self.support
-        _, ok, weights = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge)
+        _, ok, weights, heights = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge,
+                                            self.central)
         n = points.shape[0]
         fitted = self._record_fitted(rows_all[ok], n)
         ring1 = self._fallback.support
         indptr, indices, data = linearised_csr(
-            S.indptr, S.indices, rows_all, ok, weights, self.valid & ~fitted, ring1.indptr, ring1.indices,
-            self._fallback.inverse_degree,
+            S.indptr, S.indices, rows_all, ok, weights, heights, norms(points), self.central,
+            self.valid & ~fitted, ring1.indptr, ring1.indices, self._fallback.inverse_degree,
         )
         if indptr[-1] < np.iinfo(np.int32).max:
             indptr = indptr.astype(np.int32)  # as scipy's own CSR
@@ -414,6 +438,7 @@ class BezierOperator(NeighbourhoodOperator):
                "fallback_share": share, "control_points": self.grid * self.grid, "fit": self.fit}
         if self.fit == "least-squares":
             out["ridge"] = self.ridge
+            out["projection"] = self.projection
         else:
             out["max_iterations"] = self.max_iterations
         return out

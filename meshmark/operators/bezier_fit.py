@@ -1,25 +1,32 @@
 """The least-squares Bezier patch of eq 12–14, vectorised over vertices (numpy).
 
 For each vertex ``i`` the neighbours ``P_k`` (connectivity depth 3, the vertex excluded) are
-seen from the centre ``O`` along the ray through the vertex, direction ``u``: each is projected
-centrally onto the plane perpendicular to the ray at unit distance from ``O``, giving
-``(x_k, y_k) = (P_k·a, P_k·b) / (P_k·u)``, and carries its distance ``r_k = |P_k|`` from ``O``.
-``X`` follows the mesh's principal axis projected onto that plane (the meridian; the paper orders
-the control points in the ``(x, y)`` plane of the aligned object), in units of the projected
-neighbours' RMS distance from the ray.  Over their box, a bicubic Bezier patch (eq 12, Bernstein
-polynomials eq 13) has its 4×4 control points on a regular grid (the paper's ordering, Fig. 2:
-by ``x`` into four sets of four, each by ``y``), each with an ``r``: the patch is ``r`` as a
-function of the direction around ``u``, fitted to the neighbours by least squares.  It is a
-tensor-product cubic polynomial in ``(X, Y)``, so the fit is computed in that power basis (the
-same 16-dimensional space; the control points are a fixed linear map of its coefficients), with a
-small ridge on the cubic terms, which keeps the 16 coefficients determined where the neighbours
-leave part of the box empty and vanishes on biquadratic patches.  The ray is the direction
-``X = Y = 0``, so it meets the patch where the patch's ``r`` is its constant term: ``H``, the
-``r`` of the intersection (eq 14).  A sphere about ``O`` is reproduced exactly.
+expressed in the frame of the ray from the centre ``O`` through the vertex, direction ``u``, with
+in-plane axes ``a, b``, in one of two charts:
 
-``H = Σ_k g_k · r_k``, with weights ``g_k`` that depend only on the neighbours' directions from
-``O``; an embedding moves vertices along those directions, so ``H`` is exactly linear in the
-``r`` it moves (as long as ``O`` stays where it is).  :func:`patch_rows` returns the weights.
+* ``orthogonal`` (the default): ``(x_k, y_k) = (P_k·a, P_k·b)`` in the plane perpendicular to the
+  ray and the height ``P_k·u`` along it; a patch in space, cut by the ray at its own foot.  Exact
+  on a plane.
+* ``central``: ``(x_k, y_k) = (P_k·a, P_k·b) / (P_k·u)``, the neighbours projected from ``O`` onto
+  the plane at unit distance along the ray, and the height ``r_k = |P_k|``: the patch is ``r`` as a
+  function of the direction around ``u``, and the ray is its origin.  Exact on a sphere about
+  ``O``; the weights depend only on the neighbours' directions, which radial moves keep.
+
+``X`` follows the mesh's principal axis projected onto the plane (the meridian; the paper orders
+the control points in the ``(x, y)`` plane of the aligned object), in units of the neighbours' RMS
+distance from the ray.  Over the box of the projected neighbours, a bicubic Bezier patch (eq 12,
+Bernstein polynomials eq 13) has its 4×4 control points on a regular grid (the paper's ordering,
+Fig. 2: by ``x`` into four sets of four, each by ``y``), and their heights are fitted to the
+neighbours' by least squares.  The patch is a tensor-product cubic polynomial in ``(X, Y)``, so
+the fit is computed in that power basis (the same 16-dimensional space; the control points are a
+fixed linear map of its coefficients), with a small ridge on the cubic terms, which keeps the 16
+coefficients determined where the neighbours leave part of the box empty and vanishes on
+biquadratic patches.  The ray meets the patch at ``X = Y = 0``, and ``H`` is the patch's height
+there: the ``r`` of the intersection (eq 14).
+
+The heights enter linearly, so ``H = Σ_k g_k · height_k`` with weights ``g_k`` that depend only
+on where the neighbours lie in the chart; :func:`patch_rows` returns them, so that an embedding,
+which moves vertices radially by a relative 1e-6…1e-4, can keep them fixed.
 
 Every sum runs over the neighbours in their order and every matrix step is written out, so
 that the compiled twin (:mod:`meshmark.compiled.bezier`) repeats the same arithmetic and gives
@@ -94,7 +101,7 @@ def _powers(v):
 
 
 def patch_rows(points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.ndarray, ridge: float,
-               axes: np.ndarray):
+               axes: np.ndarray, central: bool = False):
     """The least-squares patch of each row (eq 12–14).
 
     Parameters
@@ -112,16 +119,23 @@ def patch_rows(points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.n
         The mesh's first two principal axes (:func:`mesh_axes`): the grid's ``x`` follows the
         first, projected onto the plane of the ray (the second near the poles).
 
+    central : bool
+        ``False`` (``projection="orthogonal"``): the neighbours' heights along the ray over their
+        orthogonal projection onto the plane; ``True`` (``"central"``): their ``r`` over their
+        central projection.
+
     Returns
     -------
     H : (c,)
         ``r`` of the ray's intersection with the patch (eq 14); meaningless where not ``ok``.
     weights : (c, K)
-        ``g_k``: ``H = Σ_k g_k · r_k``, ``r_k`` the neighbours' distances from ``O``.
+        ``g_k``: ``H = Σ_k g_k · heights_k``.
+    heights : (c, K)
+        The neighbours' heights: along the ray, or their ``r``.
     ok : (c,) bool
-        Rows whose patch is defined: at least 16 neighbours, all in front of the plane through
-        ``O`` perpendicular to the ray, the ray's foot strictly inside their box, and
-        positive-definite normal equations.
+        Rows whose patch is defined: at least 16 neighbours (``central``: all in front of the
+        plane through ``O`` perpendicular to the ray), the ray's foot strictly inside their box,
+        and positive-definite normal equations.
     """
     c, K = idx.shape
     p = points[rows]
@@ -132,15 +146,21 @@ def patch_rows(points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.n
     live = mask.astype(np.float64)
     P = np.where(mask[..., None], points[idx], 0.0)
     P0, P1, P2 = P[..., 0], P[..., 1], P[..., 2]
-    # the central projection of each neighbour onto the plane at unit distance along the ray,
-    # and its r: the patch is r over the directions around u
-    depth = _dot3(P0, P1, P2, u0[:, None], u1[:, None], u2[:, None])
-    ahead = np.where(mask, depth > 0, True).all(axis=1)
-    depth = np.where(mask, depth, 1.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        x = _dot3(P0, P1, P2, a0[:, None], a1[:, None], a2[:, None]) / depth
-        y = _dot3(P0, P1, P2, b0[:, None], b1[:, None], b2[:, None]) / depth
-    radius = np.sqrt(_dot3(P0, P1, P2, P0, P1, P2))
+    depth = _dot3(P0, P1, P2, u0[:, None], u1[:, None], u2[:, None])  # along the ray
+    x = _dot3(P0, P1, P2, a0[:, None], a1[:, None], a2[:, None])
+    y = _dot3(P0, P1, P2, b0[:, None], b1[:, None], b2[:, None])
+    if central:
+        # the central projection onto the plane at unit distance along the ray, and each
+        # neighbour's r: the patch is r over the directions around u
+        ahead = np.where(mask, depth > 0, True).all(axis=1)
+        depth_or_one = np.where(mask, depth, 1.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x = x / depth_or_one
+            y = y / depth_or_one
+        heights = np.sqrt(_dot3(P0, P1, P2, P0, P1, P2))
+    else:
+        ahead = np.ones(c, dtype=bool)
+        heights = depth
     count = mask.sum(axis=1).astype(np.float64)
     cos, sin = _grid_direction(axes, (a0, a1, a2), (b0, b1, b2))
     spread = np.zeros(c)
@@ -181,8 +201,8 @@ def patch_rows(points: np.ndarray, idx: np.ndarray, mask: np.ndarray, rows: np.n
         weights = weights + xs[i] * inner
     H = np.zeros(c)
     for k in range(K):
-        H = H + weights[:, k] * radius[:, k]
-    return H, weights, ok
+        H = H + weights[:, k] * heights[:, k]
+    return H, weights, heights, ok
 
 
 def _first_column_of_inverse(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
