@@ -306,31 +306,30 @@ def test_least_squares_bezier_passes_through_a_sphere(projection):
     assert np.abs(h - R).mean() < 0.05 * np.abs(literal - R).mean()
 
 
-@pytest.mark.parametrize("name", ["foot", "bunny"])
-def test_least_squares_bezier_is_unbiased_where_the_literal_patch_is_not(name):
-    """SPOA's eq 19 wants d_r symmetric about 0: the default fit keeps the sign balance within
-    50 ± 3 % and |mean / rms| within 0.05 on the Foot and the Bunny; the literal patch does not."""
+def _balanced(name: str, **params) -> tuple[bool, float, float]:
+    """Whether eq 14's ``d_r`` on a shipped mesh meets SPOA's eq 19 (a sign balance within
+    50 ± 3 %, |mean / rms| within 0.05), and the two numbers."""
     from meshmark.frame import canonical_frame
 
     mesh = data.load(name)
     points = mesh.vertices - canonical_frame(mesh.vertices, mesh.faces).centre
-    r = np.linalg.norm(points, axis=1)
+    d = np.linalg.norm(points, axis=1) - build_operator("bezier", mesh.vertices, mesh.faces, **params)(points)
+    share, bias = float(np.mean(d > 0)), float(d.mean() / np.sqrt(np.mean(d * d)))
+    return abs(share - 0.5) <= 0.03 and abs(bias) <= 0.05, share, bias
+
+
+@pytest.mark.parametrize("name", ["foot", "bunny"])
+def test_least_squares_bezier_is_unbiased_where_the_literal_patch_is_not(name):
+    """The default fit balances d_r on the Foot and the Bunny; the literal patch does not."""
     for fit, balanced in (("least-squares", True), ("control-points", False)):
-        d = r - build_operator("bezier", mesh.vertices, mesh.faces, fit=fit)(points)
-        share, bias = np.mean(d > 0), d.mean() / np.sqrt(np.mean(d * d))
-        assert (abs(share - 0.5) <= 0.03 and abs(bias) <= 0.05) == balanced, (fit, share, bias)
+        result = _balanced(name, fit=fit)
+        assert result[0] == balanced, (fit, result)
 
 
 def test_the_central_projection_balances_the_small_bunny_where_heights_along_the_ray_do_not():
-    from meshmark.frame import canonical_frame
-
-    mesh = data.load("bunny-small")
-    points = mesh.vertices - canonical_frame(mesh.vertices, mesh.faces).centre
-    r = np.linalg.norm(points, axis=1)
     for projection, balanced in (("central", True), ("orthogonal", False)):
-        d = r - build_operator("bezier", mesh.vertices, mesh.faces, projection=projection)(points)
-        share, bias = np.mean(d > 0), d.mean() / np.sqrt(np.mean(d * d))
-        assert (abs(share - 0.5) <= 0.03 and abs(bias) <= 0.05) == balanced, (projection, share, bias)
+        result = _balanced("bunny-small", projection=projection)
+        assert result[0] == balanced, (projection, result)
 
 
 @pytest.mark.parametrize("fit, projection", [("least-squares", "orthogonal"), ("least-squares", "central"),
