@@ -184,7 +184,7 @@ def plan_tasks(resolved: ResolvedConfig, sizes: dict[str, int] | None = None) ->
             if readings:  # only then: the tasks (and ids) of a config without readings are unchanged
                 setting["readings"] = readings
             # the parameters as built, defaults included: a changed default is a new experiment
-            built = {**fingerprint, "scheme_params": resolved.scheme_params[s]}
+            built = {**fingerprint, "scheme_params": _as_built(resolved.scheme_params[s])}
             for block in _blocks(keys.correct, correct_block):
                 correct_tasks.append({"kind": "correct", **mesh, **setting, **common,
                                       "attacks": attacks, "keys": block, "_fp": built})
@@ -209,6 +209,18 @@ def plan_tasks(resolved: ResolvedConfig, sizes: dict[str, int] | None = None) ->
                      f"-a{task['attack']['index']}-l{task['level_index']}-{keys_text}")
         task["id"] = f"{where}-{digest[:12]}"
     return tasks
+
+
+def _as_built(params: dict[str, Any]) -> dict[str, Any]:
+    """A setting's scheme parameters (their defaults included) with its operator's defaults filled
+    into ``operator_params``: a changed default of either is a new experiment."""
+    operator = params.get("operator")
+    if not isinstance(operator, str):
+        return params
+    from meshmark.operators import operator_parameters
+
+    defaults = {name: spec.default for name, spec in operator_parameters(operator).items()}
+    return {**params, "operator_params": {**defaults, **(params.get("operator_params") or {})}}
 
 
 def _resumable_plan(resolved: ResolvedConfig, shards_dir: Path, workers: int) -> list[dict]:

@@ -344,6 +344,22 @@ def test_task_ids_change_when_a_scheme_default_changes(tmp_path, monkeypatch):
     assert not {t["id"] for t in before} & {t["id"] for t in after}
 
 
+def test_task_ids_change_when_an_operator_default_changes(tmp_path, monkeypatch):
+    from meshmark.operators import bezier
+
+    path = write_config(tmp_path, scheme={"name": "spoa", "operator": "bezier"})
+    before = plan_tasks(resolve_config(path))
+    # the config says operator: bezier and nothing of its parameters; its default ridge changed
+    defaults = list(bezier.BezierOperator.__init__.__defaults__)
+    assert bezier.BezierOperator.__init__.__code__.co_varnames[6] == "ridge"  # after depth, fit, projection
+    defaults[3] = 0.5
+    monkeypatch.setattr(bezier.BezierOperator.__init__, "__defaults__", tuple(defaults))
+    after = plan_tasks(resolve_config(path))
+    assert not {t["id"] for t in before} & {t["id"] for t in after}
+    monkeypatch.undo()
+    assert [t["id"] for t in plan_tasks(resolve_config(path))] == [t["id"] for t in before]
+
+
 def test_rerun_after_losing_shards_gives_exactly_the_uninterrupted_rows(tmp_path):
     path = write_config(tmp_path)
     out = tmp_path / "out"
