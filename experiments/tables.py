@@ -206,6 +206,17 @@ def _num(value: float, digits: int = 1) -> str:
     return "—" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
 
 
+def _mesh_size(rows: pd.DataFrame) -> str:
+    """A mesh heading's vertex count: the unattacked original's where a row has it (level 0 or
+    no attack), else the first row's attacked original, said as such."""
+    unattacked = rows["attack"].eq("none")
+    if "level_value" in rows:
+        unattacked |= pd.to_numeric(rows["level_value"], errors="coerce").eq(0.0)
+    first = rows[unattacked].iloc[0] if unattacked.any() else rows.iloc[0]
+    vertices = f"{_num(first['vertices_original_mean'], 0)} vertices"
+    return vertices if unattacked.any() else f"{vertices} after {first['attack']} {first['level']}"
+
+
 def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = None) -> str:
     """Markdown of the EER table: one section per mesh, in it one table per wrong-key kind."""
     from .paper import PAPER_TABLES
@@ -228,8 +239,7 @@ def to_markdown(table: pd.DataFrame, *, title: str = "", paper: str | None = Non
     meshes = list(dict.fromkeys(table["mesh"])) if len(table) else []
     for mesh in meshes:
         rows = table[table["mesh"] == mesh]
-        vertices = _num(rows["vertices_original_mean"].iloc[0], 0)
-        lines += ["", f"## {mesh} ({vertices} vertices)"]
+        lines += ["", f"## {mesh} ({_mesh_size(rows)})"]
         for kind, short in WRONG_KINDS.items():
             lines += _kind_table(rows, kind, short, settings_vary, with_bits, paper)
     return "\n".join(lines) + "\n"
@@ -385,7 +395,7 @@ def to_latex(table: pd.DataFrame, *, title: str = "") -> str:
     p_fa_tex = tex_number(p_fa) if p_fa != "—" else "--"
     for mesh in dict.fromkeys(table["mesh"]) if len(table) else []:
         rows = table[table["mesh"] == mesh]
-        vertices = _num(rows["vertices_original_mean"].iloc[0], 0)
+        vertices = tex_escape(_mesh_size(rows))
         for kind, short in WRONG_KINDS.items():
             what = ("wrong keys on the attacked mesh marked with another key" if kind == "wrong-marked"
                     else "wrong keys on the attacked original")
@@ -395,7 +405,7 @@ def to_latex(table: pd.DataFrame, *, title: str = "") -> str:
                     r"95\,\% CI", rf"EER$_\mathrm{{Gauss}}$ ({name})", r"EER$_\mathrm{Gauss}$ ($z$)",
                     f"$P_{{fr}}$ at $p_{{fa}}={p_fa_tex.strip('$')}$", r"95\,\% CI", "SNR (dB)"]
             lines += ["", r"\begin{table}[t]", r"\centering",
-                      f"\\caption{{{tex_escape(mesh)} ({vertices} vertices): $H_0$ = {what}}}",
+                      f"\\caption{{{tex_escape(mesh)} ({vertices}): $H_0$ = {what}}}",
                       r"\begin{tabular}{" + "l" * (3 if settings_vary else 2) + "r" * 7 + "}",
                       r"\toprule", " & ".join(head) + r" \\", r"\midrule"]
             for _, row in rows.iterrows():

@@ -19,7 +19,7 @@ from scipy.special import ndtri
 from experiments import plots
 from experiments.cli import main
 from experiments.runner import run
-from experiments.tables import summarise, to_latex
+from experiments.tables import summarise, to_latex, to_markdown
 
 
 @pytest.fixture(scope="module")
@@ -205,3 +205,27 @@ def test_tables_and_figures_name_the_score_where_it_is_not_the_papers_ratio(fini
     assert "| EER emp (score) | 95% CI | EER Gauss (score) |" in markdown and SCORE_NOTE in markdown
     assert "D_w" not in markdown.split(SCORE_NOTE)[1]
     assert r"EER$_\mathrm{emp}$ (score)" in to_latex(table) and "of `score`" in compare_markdown(table)
+
+
+def _simplify_trials(levels: list[float], vertices: list[int]) -> pd.DataFrame:
+    parts = []
+    for index, (level, n) in enumerate(zip(levels, vertices, strict=True)):
+        parts.append(pd.DataFrame({
+            "mesh": "m", "mesh_index": 0, "scheme": "s", "setting": "s", "setting_index": 0,
+            "attack": "simplify", "attack_index": 0, "level": f"{level:g}", "level_index": index,
+            "level_value": level, "scheme_params": "{}",
+            "key_kind": ["correct"] * 3 + ["wrong-original"] * 3, "raw_score": [5.0, 6, 7, 0, 1, 2],
+            "zscore": [5.0, 6, 7, 0, 1, 2], "ratio": [5.0, 6, 7, 0, 1, 2], "snr_db": 60.0,
+            "centred_snr_db": 50.0, "n_vertices": n, "reached": level, "axis_drift_deg": 0.0,
+            "detect_error": "",
+        }))
+    return pd.concat(parts, ignore_index=True)
+
+
+def test_mesh_heading_gives_the_original_size_or_says_which_copy_it_counts():
+    with_original = summarise(_simplify_trials([0.0, 0.5], [10, 5]))
+    assert "## m (10 vertices)" in to_markdown(with_original)
+    # no unattacked level: the count is the decimated copy's, and the heading says so
+    decimated_only = summarise(_simplify_trials([0.3, 0.5], [7, 5]))
+    assert "## m (7 vertices after simplify 0.3)" in to_markdown(decimated_only)
+    assert r"m (7 vertices after simplify 0.3)" in to_latex(decimated_only)
