@@ -6,7 +6,8 @@ key and one axis sign, the per-interval one-sided deviations and tail shares (eq
 ``meshmark.detect`` does all that for both axis signs, for the claimed key and 256 reference keys,
 and turns the result into a z-score.  Both are timed on a 48k-vertex and a 537k-vertex mesh (the
 shipped Bunny Loop-subdivided and decimated, built here), the same process, medians of several
-runs; then ``meshmark detect`` and ``meshmark info`` as commands, a new process each.
+runs; then ``meshmark detect`` and ``meshmark info`` as commands, a new process each, and ``meshmark
+detect`` with a plain key on the unmarked mesh, where every searched scheme reads it.
 
 Run: ``python benchmarks/bench_detect.py [--repeat N] [--quick]``.
 """
@@ -26,6 +27,7 @@ import numpy as np
 
 import meshmark
 from meshmark.mesh import Mesh
+from meshmark.search import SEARCHED_SCHEMES
 
 #: the targets: calibrated detection at most this many times the bare kernel; the commands'
 #: wall times in seconds, interpreter start included
@@ -97,13 +99,15 @@ def paired_times(first, second, repeat: int) -> tuple[float, float, float]:
     return statistics.median(a), statistics.median(b), statistics.median(ratios)
 
 
-def command_times(path: Path, key: str, repeat: int) -> dict[str, float]:
-    """Median wall time of ``meshmark detect`` and ``meshmark info`` on ``path``, a new process each."""
+def command_times(path: Path, unmarked: Path, key: str, repeat: int) -> dict[str, float]:
+    """Median wall time of ``meshmark detect`` and ``meshmark info`` on ``path``, a new process each,
+    and of ``meshmark detect`` on ``unmarked``, where a plain key has every searched scheme read."""
     cli = Path(sys.executable).with_name("meshmark")
     command = [str(cli)] if cli.exists() else [sys.executable, "-m", "experiments.cli"]
     env = {k: v for k, v in os.environ.items() if k != "MESHMARK_COMPILED"}
     out = {}
-    for name, args in (("detect", ["detect", str(path), "--key", key]), ("info", ["info", str(path)])):
+    for name, args in (("detect", ["detect", str(path), "--key", key]), ("info", ["info", str(path)]),
+                       ("search", ["detect", str(unmarked), "--key", key])):
         times = []
         for _ in range(repeat):
             start = time.perf_counter()
@@ -136,20 +140,23 @@ def main() -> None:
             starts, w = scheme.intervals(key)
             p = scheme.params
             repeat = args.repeat if size < 100_000 else max(3, args.repeat // 2)
-            meshmark.detect(marked, key)  # the reference keys' intervals, drawn once per process
+            meshmark.detect(marked, key, "spoa")  # the reference keys' intervals, drawn once per process
             kernel_args = (marked.vertices, marked.faces, starts, w, scheme.t, p["b"])
             bare, full, ratio = paired_times(lambda a=kernel_args: bare_kernel(*a),
-                                             lambda m=marked: meshmark.detect(m, key), repeat)
+                                             lambda m=marked: meshmark.detect(m, key, "spoa"), repeat)
             print(f"{'bunny':<16}{marked.n_vertices:>9}{bare:>15.3f}{full:>10.3f}{ratio:>7.2f}"
                   f"{DETECT_TARGET:>8.1f}")
             if small_path is None:
-                small_path = Path(tmp) / "marked-48k.ply"
+                small_path, unmarked_path = Path(tmp) / "marked-48k.ply", Path(tmp) / "unmarked-48k.ply"
                 meshmark.save(marked, small_path)
-        times = command_times(small_path, key, min(args.repeat, 5))
+                meshmark.save(mesh, unmarked_path)
+        times = command_times(small_path, unmarked_path, key, min(args.repeat, 5))
     for name in ("detect", "info"):
         print(f"meshmark {name} on the 48k-vertex mesh: {times[name]:.2f} s wall, interpreter start included "
               f"(python -c pass: {times['python']:.2f} s); {times[name] / CLI_TARGETS[name]:.2f} of the "
               f"{CLI_TARGETS[name]:.1f} s target")
+    print(f"meshmark detect on the unmarked 48k-vertex mesh, a plain key (every searched scheme read: "
+          f"{', '.join(SEARCHED_SCHEMES)}): {times['search']:.2f} s wall")
     print(f"(medians of {args.repeat} runs; detect = meshmark.detect with its 256 reference keys, both axis "
           "signs; bare kernel = frame, spherical coordinates, ring-1 mean, θ-sort, one key's tail shares)")
 

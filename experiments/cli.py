@@ -143,13 +143,23 @@ def _statistic_text(scheme) -> str:
 
 def cmd_detect(args: argparse.Namespace) -> int:
     from meshmark.keys import Key, canonical_key, key_fingerprint
+    from meshmark.search import SEARCHED_SCHEMES
 
     key = _read_key(args)
-    scheme = _scheme(args, key, detecting=True)
+    # a plain key with no --scheme and no --param: every built-in scheme is tried (meshmark.search)
+    search = args.scheme is None and not args.param and not (isinstance(key, Key) and key.settings)
+    scheme = None if search else _scheme(args, key, detecting=True)
     limits = _limits(args)
     mesh = _load_mesh(args.input, args)
     with limits.time_limit(f"detection of {args.input}"):
-        result = scheme.detect(mesh, canonical_key(key), n_reference=args.n_reference, p_fa=args.p_fa)
+        if search:
+            from meshmark import get_scheme
+            from meshmark.search import detect_any
+
+            result = detect_any(mesh, canonical_key(key), n_reference=args.n_reference, p_fa=args.p_fa)
+            scheme = get_scheme(result.scheme)
+        else:
+            result = scheme.detect(mesh, canonical_key(key), n_reference=args.n_reference, p_fa=args.p_fa)
     payload = {"input": args.input, "key_fingerprint": key_fingerprint(key), "verdict": verdict(result),
                **result.to_dict(), "scheme_params": scheme.params}
     sign = 1.0 if scheme.higher_is_marked else -1.0
@@ -164,10 +174,15 @@ def cmd_detect(args: argparse.Namespace) -> int:
         f"{sign * result.null_mean:.4f} ± {result.null_std:.4f} for the reference keys ({direction} is more "
         "marked)",
     ]
+    if search:
+        lines.append(f"the key records no scheme: {', '.join(SEARCHED_SCHEMES)} are tried in turn at their "
+                     f"defaults, each at p_fa/{len(SEARCHED_SCHEMES)}, so that p_fa {result.p_fa:g} bounds "
+                     f"the whole search; read: {', '.join(result.details['searched'])}")
     if not result.detected and not (isinstance(key, Key) and key.settings):
-        lines.append("note: this key records no scheme or settings; a mesh marked with others reads as not "
-                     "marked: give the embedding's --scheme and --param, or use a key file from meshmark "
-                     "keygen")
+        what = ("a mesh marked with other parameters than a scheme's defaults" if search else
+                "this key records no scheme or settings; a mesh marked with others")
+        lines.append(f"note: {what} reads as not marked: give the embedding's --scheme and --param, or use a "
+                     "key file from meshmark keygen")
     _emit(args, payload, lines)
     return 0
 

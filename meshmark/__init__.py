@@ -107,15 +107,23 @@ def detect(
     (default ``p_fa = 1e-6``); ``result.ratio`` is the paper's ``D_w``.  A :class:`Key` that
     records settings gives the scheme and parameters, as for :func:`embed` (parameters that only
     detection reads may differ from the key's).
+
+    A plain key (a string or an integer) with no ``scheme`` and no parameters is read by each of
+    :data:`meshmark.search.SEARCHED_SCHEMES` with its defaults (``spoa``, ``spoa-robust``,
+    ``poa``) until one finds the mark, each at ``p_fa / 3`` (:func:`meshmark.search.detect_any`):
+    a mark embedded with any of them at its defaults is found without naming it, and ``p_fa``
+    bounds the whole search.  ``result.scheme`` names the scheme that decided.
     """
     from .schemes.base import DEFAULT_N_REFERENCE, DEFAULT_P_FA
 
+    n_reference = DEFAULT_N_REFERENCE if n_reference is None else n_reference
+    p_fa = DEFAULT_P_FA if p_fa is None else p_fa
+    if scheme is None and not params and not (isinstance(key, Key) and key.settings):
+        from .search import detect_any
+
+        return detect_any(mesh, canonical_key(key), n_reference=n_reference, p_fa=p_fa)
     return resolve_scheme(key, scheme, params, detecting=True).detect(
-        mesh,
-        canonical_key(key),
-        n_reference=DEFAULT_N_REFERENCE if n_reference is None else n_reference,
-        p_fa=DEFAULT_P_FA if p_fa is None else p_fa,
-    )
+        mesh, canonical_key(key), n_reference=n_reference, p_fa=p_fa)
 
 
 def load(path, **kwargs: Any) -> Mesh:

@@ -112,7 +112,7 @@ def test_a_default_embedding_and_detection_load_neither_scipy_spatial_nor_scipy_
     script = (
         "import sys, meshmark\n"
         "mesh = meshmark.data.load('bunny-small')\n"
-        "meshmark.detect(mesh, key='k')\n"
+        "meshmark.detect(mesh, key='k', scheme='spoa')\n"  # unnamed, a plain key would try three
         "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))\n"
         "meshmark.embed(mesh, key='k', scheme='spoa', verify=False)\n"
         "print(sorted(m for m in ('scipy.spatial', 'scipy.special') if m in sys.modules))\n"

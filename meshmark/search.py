@@ -1,0 +1,96 @@
+"""Detection with a key that names no scheme: the built-in schemes tried in turn.
+
+A plain key (a string or an integer, not a :class:`~meshmark.keys.Key` that records its settings)
+says nothing of the scheme it was embedded with.  Read with the default scheme alone, a mesh that
+``spoa-robust`` marked would read "not marked".  :func:`detect_any` tries each scheme of
+:data:`SEARCHED_SCHEMES` with its defaults and stops at the first that finds the mark; each is
+decided at ``p_fa / len(schemes)`` (Bonferroni), so that ``p_fa`` still bounds the chance that an
+unmarked mesh reads as marked by any of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+from .errors import ConfigError, MeshmarkError
+from .keys import DEFAULT_SCHEME, KeyLike
+from .mesh import Mesh
+from .schemes import DetectionResult, get_scheme, scheme_names
+
+#: the schemes a plain key is read with, in this order: the default first, then the decimation-robust
+#: mark, then the paper's first scheme
+SEARCHED_SCHEMES: tuple[str, ...] = (DEFAULT_SCHEME, "spoa-robust", "poa")
+
+
+def detect_any(
+    mesh: Mesh,
+    key: KeyLike,
+    schemes: Sequence[str] = SEARCHED_SCHEMES,
+    *,
+    n_reference: int,
+    p_fa: float,
+) -> DetectionResult:
+    """Detect ``key`` with each scheme of ``schemes`` (its defaults) until one finds the mark.
+
+    Each scheme decides at ``p_fa / len(schemes)``; the result is the first that detects, else the
+    first scheme's.  Its ``p_fa`` is the whole search's, its ``threshold`` the per-scheme one, its
+    p-values the per-scheme ones times ``len(schemes)`` (at most 1), and ``details`` says
+    what was tried: ``searched`` (the schemes read, in order), ``per_scheme_p_fa`` and, for a
+    scheme that cannot read this mesh, ``search_errors``.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The suspect mesh.
+    key : int or str
+        A key without recorded settings.
+    schemes : sequence of str
+        Registered scheme names, tried in order; the first one's errors are raised.
+    n_reference, p_fa : int, float
+        As for :meth:`Scheme.detect`; ``p_fa`` is the whole search's false-alarm rate.
+
+    Examples
+    --------
+    >>> import meshmark
+    >>> mesh = meshmark.data.load("bunny-small")
+    >>> marked, _ = meshmark.embed(mesh, "plain-key-0123456789", scheme="spoa")
+    >>> result = detect_any(marked, "plain-key-0123456789", n_reference=64, p_fa=1e-6)
+    >>> result.scheme, result.detected, result.details["searched"]
+    ('spoa', True, ['spoa'])
+    """
+    if not 0.0 < p_fa < 0.5:  # checked here: each scheme would be asked for p_fa / len(schemes)
+        raise ConfigError(f"p_fa must be in (0, 0.5), got {p_fa!r}")
+    names = list(dict.fromkeys(schemes))
+    if not names:
+        raise ConfigError("detect_any needs at least one scheme to try")
+    unknown = [name for name in names if name not in scheme_names()]
+    if unknown:  # before any detection: a misspelt name is not a scheme that "cannot read the mesh"
+        raise ConfigError(f"unknown scheme {unknown[0]!r}; registered: {', '.join(scheme_names())}")
+    per_scheme = p_fa / len(names)
+    searched: list[str] = []
+    errors: dict[str, str] = {}
+    first = found = None
+    for index, name in enumerate(names):
+        try:
+            result = get_scheme(name).detect(mesh, key, n_reference=n_reference, p_fa=per_scheme)
+        except MeshmarkError as error:
+            if index == 0:
+                raise
+            errors[name] = str(error)  # e.g. too few vertices for this scheme: the others still read
+            continue
+        searched.append(name)
+        first = first or result
+        if result.detected:
+            found = result
+            break
+    chosen = found or first
+    details = {**chosen.details, "searched": searched, "per_scheme_p_fa": per_scheme}
+    if errors:
+        details["search_errors"] = errors
+    return dataclasses.replace(  # the p-values of the whole search (Bonferroni)
+        chosen, p_fa=p_fa, p_value=min(1.0, chosen.p_value * len(names)),
+        p_value_empirical=min(1.0, chosen.p_value_empirical * len(names)), details=details)
+
+
+__all__ = ["SEARCHED_SCHEMES", "detect_any"]

@@ -1,0 +1,92 @@
+"""A plain key names no scheme: detection tries the built-in schemes in turn (meshmark.search), so
+that a mark embedded with any of them at its defaults is found without naming it, and p_fa bounds
+the whole search."""
+
+from __future__ import annotations
+
+import pytest
+from as_typed import meshmark_cli
+from scipy.special import ndtri
+
+import meshmark
+from meshmark import data
+from meshmark.errors import ConfigError, InsufficientVerticesError
+from meshmark.keys import Key
+from meshmark.schemes import get_scheme
+from meshmark.search import SEARCHED_SCHEMES, detect_any
+
+PLAIN = "search-Zq7m-Lx29-Rwe4"
+
+
+@pytest.fixture(scope="module")
+def horse():
+    return data.load("horse")
+
+
+@pytest.fixture(scope="module")
+def robust_marked(horse):
+    return meshmark.embed(horse, PLAIN, scheme="spoa-robust")[0]
+
+
+def test_a_plain_key_finds_a_spoa_robust_mark_that_the_default_scheme_misses(robust_marked):
+    assert not meshmark.detect(robust_marked, PLAIN, "spoa").detected  # what a forgotten --scheme gave
+    result = meshmark.detect(robust_marked, PLAIN)
+    assert result.detected and result.scheme == "spoa-robust"
+    assert result.details["searched"] == ["spoa", "spoa-robust"]  # stopped at the first that found it
+    assert result.p_fa == 1e-6 and result.details["per_scheme_p_fa"] == pytest.approx(1e-6 / 3)
+    assert result.threshold == pytest.approx(ndtri(1 - 1e-6 / 3))
+    alone = get_scheme("spoa-robust").detect(robust_marked, PLAIN, p_fa=1e-6 / 3)
+    assert result.score == alone.score and result.p_value == pytest.approx(min(1.0, 3 * alone.p_value))
+
+
+def test_an_unmarked_mesh_is_read_by_every_scheme_and_stays_unmarked(horse):
+    result = meshmark.detect(horse, PLAIN)
+    assert not result.detected and result.details["searched"] == list(SEARCHED_SCHEMES)
+    assert result.scheme == SEARCHED_SCHEMES[0]  # nothing found: the default scheme's reading
+    assert result.threshold > ndtri(1 - 1e-6)
+
+
+def test_a_poa_mark_is_found_last():
+    mesh = data.load("bunny-small")
+    marked, _ = meshmark.embed(mesh, PLAIN, scheme="poa")
+    result = meshmark.detect(marked, PLAIN, n_reference=64)
+    assert result.detected and result.scheme == "poa" and result.details["searched"] == list(SEARCHED_SCHEMES)
+
+
+def test_a_named_scheme_a_parameter_or_a_key_with_settings_reads_one_scheme(robust_marked):
+    assert "searched" not in meshmark.detect(robust_marked, PLAIN, "spoa-robust").details
+    assert "searched" not in meshmark.detect(robust_marked, PLAIN, t_deg=1.4).details
+    key = Key(PLAIN, "spoa-robust", {})
+    result = meshmark.detect(robust_marked, key)
+    assert result.detected and "searched" not in result.details
+    assert result.threshold == pytest.approx(ndtri(1 - 1e-6))
+
+
+def test_bad_settings_are_refused_before_any_detection(horse):
+    with pytest.raises(ConfigError, match="p_fa must be in"):
+        meshmark.detect(horse, PLAIN, p_fa=0.9)  # 0.3 a scheme would be valid: the search's is not
+    with pytest.raises(ConfigError, match="unknown scheme 'spoa-robusst'"):
+        detect_any(horse, PLAIN, ("spoa", "spoa-robusst"), n_reference=32, p_fa=1e-6)
+
+
+def test_a_scheme_that_cannot_read_the_mesh_is_skipped_and_said(horse, monkeypatch):
+    def refuse(self, mesh, key, **kwargs):
+        raise InsufficientVerticesError("too few vertices for poa here")
+
+    monkeypatch.setattr(type(get_scheme("poa")), "detect", refuse)
+    result = meshmark.detect(horse, PLAIN)
+    assert result.details["searched"] == ["spoa", "spoa-robust"]
+    assert result.details["search_errors"] == {"poa": "too few vertices for poa here"}
+
+
+def test_the_command_line_finds_the_mark_without_the_scheme_and_says_what_it_read(tmp_path):
+    assert meshmark_cli(f"meshmark embed horse marked.ply --scheme spoa-robust --key {PLAIN}",
+                        tmp_path).returncode == 0
+    out = meshmark_cli(f"meshmark detect marked.ply --key {PLAIN}", tmp_path)
+    assert out.returncode == 0 and out.stdout.startswith("marked: z = "), out.stdout
+    assert "scheme spoa-robust" in out.stdout and "read: spoa, spoa-robust" in out.stdout
+    assert "each at p_fa/3, so that p_fa 1e-06 bounds the whole search" in out.stdout
+    out = meshmark_cli(f"meshmark detect horse --key {PLAIN}", tmp_path)
+    assert out.stdout.startswith("not marked: ") and "read: spoa, spoa-robust, poa" in out.stdout
+    out = meshmark_cli(f"meshmark detect marked.ply --key {PLAIN} --scheme spoa", tmp_path)
+    assert out.stdout.startswith("not marked: z = ") and "≤ 4.75" in out.stdout and "read:" not in out.stdout
