@@ -495,3 +495,32 @@ def test_spoa_robust_says_when_a_mesh_is_small_for_it(small_bunny):
     scheme = get_scheme("spoa-robust", refresh=0)
     scheme.SMALL_MESH_VERTICES = small_bunny.n_vertices  # as if the mesh were large enough
     assert "note" not in scheme.embed(big, "small-mesh-note-key")[1].details
+
+
+def test_poa_support_patterns_equal_scipy_and_detection_imports_no_scipy(small_bunny):
+    """POA's labelling reads the ring-1 support and the support plus the identity as CSR arrays
+    built in numpy: the same arrays as scipy's, and a detection that imports no scipy.sparse
+    (0.18 s of a command that reads a plain key with every scheme)."""
+    import os
+    import subprocess
+    import sys
+
+    import scipy.sparse as sp
+
+    from meshmark.operators import build_operator
+    from meshmark.schemes.poa import _support_pattern, _with_self
+
+    op = build_operator("mean", small_bunny.vertices, small_bunny.faces)
+    support, scipy_support = _support_pattern(op), op.support.tocsr()
+    scipy_support.sort_indices()
+    plus_identity = (scipy_support + sp.identity(scipy_support.shape[0], format="csr")).tocsr()
+    plus_identity.sort_indices()
+    for got, want in ((support, scipy_support), (_with_self(support), plus_identity),
+                      (_with_self(plus_identity), plus_identity)):  # a diagonal already there: kept once
+        assert np.array_equal(got.indptr, want.indptr) and np.array_equal(got.indices, want.indices)
+    script = ("import sys, meshmark\n"
+              "meshmark.get_scheme('poa').detect(meshmark.data.load('bunny-small'), 'k', n_reference=16)\n"
+              "print('scipy.sparse' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-W", "ignore", "-c", script], capture_output=True, text=True,
+                         check=True, env={**os.environ, "MESHMARK_COMPILED": "never"})
+    assert out.stdout.strip() == "False"

@@ -89,6 +89,10 @@ class MeanOperator(NeighbourhoodOperator):
         """``1/deg`` per vertex (NaN where it has no neighbours): eq 11's weight."""
         return self._inv_degree
 
+    def edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The undirected ring-1 edges ``(u, v)``, ``u < v``, sorted: the support without scipy."""
+        return self._u, self._v
+
     @property
     def support(self) -> sp.csr_matrix:
         if self._support is None:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -60,8 +60,8 @@ class PoaPrepared:
     theta: tuple[np.ndarray, np.ndarray]  # θ of valid vertices (NaN elsewhere), per orientation
     order: tuple[np.ndarray, np.ndarray]  # valid vertex ids sorted by θ
     sign: np.ndarray  # sign(r − H) per vertex (eq 8), 0 where undefined
-    support: sp.csr_matrix
-    with_self: sp.csr_matrix  # support plus the identity (conflicts of App. A)
+    support: Pattern | sp.csr_matrix
+    with_self: Pattern  # support plus the identity (conflicts of App. A)
     n_valid: int
     n_unused: int
     name: str
@@ -70,11 +70,11 @@ class PoaPrepared:
 def label_vertices(
     theta_sorted: np.ndarray,
     order: np.ndarray,
-    support: sp.csr_matrix,
+    support: Pattern | sp.csr_matrix,
     angles: np.ndarray,
     bits: np.ndarray,
     n_marks: int,
-    with_self: sp.csr_matrix | None = None,
+    with_self: Pattern | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Appendix A labelling: marked vertex ids and their bits, in marking order.
 
@@ -104,13 +104,47 @@ def _nearest(theta_sorted: np.ndarray, order: np.ndarray, angles: np.ndarray) ->
     return order[np.where(left_closer, pos - 1, pos)]
 
 
-def _with_self(support: sp.csr_matrix) -> sp.csr_matrix:
-    import scipy.sparse as sp
+class Pattern(NamedTuple):
+    """A 0/1 sparsity pattern as CSR arrays (columns ascending in each row), built without scipy:
+    all that App. A's labelling reads of a support."""
 
-    return (support + sp.identity(support.shape[0], dtype=support.dtype, format="csr")).tocsr()
+    indptr: np.ndarray
+    indices: np.ndarray
+    shape: tuple[int, int]
 
 
-def _conflicts(candidates: np.ndarray, with_self: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _support_pattern(op) -> Pattern | sp.csr_matrix:
+    """The operator's support: from its edge list where it keeps one (the ring-1 mean, without
+    importing scipy.sparse), else its sparse matrix."""
+    edges = getattr(op, "edges", None)
+    if edges is None:
+        return op.support.tocsr()
+    u, v = edges()
+    n = op.valid.size
+    # u < v, sorted by (u, v): every (v, u) before every (u, v) gives each row ascending columns
+    rows, cols = np.concatenate((v, u)), np.concatenate((u, v))
+    by_row = np.argsort(rows, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return Pattern(indptr, cols[by_row].astype(np.int64), (n, n))
+
+
+def _with_self(support: Pattern | sp.csr_matrix) -> Pattern:
+    """The support plus the identity, columns kept ascending (the conflicts of App. A)."""
+    n = support.shape[0]
+    indptr, indices = np.asarray(support.indptr, dtype=np.int64), np.asarray(support.indices, dtype=np.int64)
+    rows = np.repeat(np.arange(n), np.diff(indptr))
+    off = indices != rows
+    if not off.all():  # a support that holds its own vertex: the diagonal once
+        rows, indices = rows[off], indices[off]
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    below = np.bincount(rows[indices < rows], minlength=n)  # each row's columns left of the diagonal
+    merged = np.insert(indices, indptr[:-1] + below, np.arange(n))
+    return Pattern(indptr + np.arange(n + 1), merged, (n, n))
+
+
+def _conflicts(candidates: np.ndarray, with_self: Pattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which candidates repeat an earlier one, and the pairs ``(i, j)``, ``i < j``, of the others
     where ``candidates[j]`` is in the row of ``candidates[i]`` (the stored entries of
     ``with_self[candidates][:, candidates]``, found without building that matrix).
@@ -136,7 +170,7 @@ def _conflicts(candidates: np.ndarray, with_self: sp.csr_matrix) -> tuple[np.nda
     return repeat, row[earlier], later[earlier]
 
 
-def _greedy_in_order(candidates: np.ndarray, with_self: sp.csr_matrix) -> np.ndarray:
+def _greedy_in_order(candidates: np.ndarray, with_self: Pattern) -> np.ndarray:
     """Which candidates the sequential rule of App. A marks, computed in vectorised rounds.
 
     Candidate ``j`` conflicts with an earlier ``i`` when it is the same vertex or in its
@@ -275,7 +309,7 @@ class POA(Scheme):
             orders.append(o)
         return PoaPrepared(
             theta=(thetas[0], thetas[1]), order=(orders[0], orders[1]), sign=sign,
-            support=op.support.tocsr(), with_self=_with_self(op.support.tocsr()),
+            support=(support := _support_pattern(op)), with_self=_with_self(support),
             n_valid=int(valid.sum()),
             n_unused=int((~valid).sum()), name=mesh.name,
         )
