@@ -126,7 +126,7 @@ class DetectorSpec(_Strict):
     p_fa: float = Field(
         1e-6, gt=0.0, lt=1.0,
         description="false-alarm rate of the trials' decision (column detected): z > Φ⁻¹(1 − p_fa), "
-        "the rule of meshmark.detect",
+        "the rule of meshmark.detect with the scheme named",
     )
 
     @field_validator("n_reference")

@@ -134,7 +134,7 @@ def score_keys(
     -------
     (list of dict, dict)
         One dict per key (``ratio``, ``raw_score``, ``zscore``, ``p_value``, ``detected``: the
-        decision of :func:`meshmark.detect` at ``p_fa``, False without a z-score,
+        decision of :meth:`Scheme.detect` at ``p_fa``, False without a z-score,
         ``orientation``, ``detect_error``, ``bit_error_rate``: NaN for a zero-bit scheme) and
         facts about the null (``null_mean``, ``null_std``, ``n_reference``).
     """
