@@ -308,8 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--allow-lossy", action="store_true", help="allow an output format that stores "
                        f"float32 positions (STL, glTF/GLB), which may lose the watermark{checked}")
 
-    def scheme_args(p):
-        settings_args(p, "the key file's, else spoa")
+    def scheme_args(p, default: str = "the key file's, else spoa"):
+        settings_args(p, default)
         p.add_argument("--key", help=KEY_HELP)
         p.add_argument("--key-file", help=KEY_FILE_HELP)
 
@@ -336,7 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Detect the key's mark in INPUT. The first line is the verdict; --json "
                        "prints every field.", epilog=schemes_epilog, formatter_class=raw)
     p.add_argument("input")
-    scheme_args(p)
+    scheme_args(p, "the key file's; with a plain key and no --param, spoa, spoa-robust and poa in turn, "
+                "each at p_fa/3")
     p.add_argument("--n-reference", type=int, default=256, help="reference keys for the null (default 256)")
     p.add_argument("--p-fa", type=float, default=1e-6, help="false-alarm rate of the decision (default 1e-6)")
     p.add_argument("--detect-seconds", type=float, help="time limit of the detection "

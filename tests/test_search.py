@@ -90,3 +90,9 @@ def test_the_command_line_finds_the_mark_without_the_scheme_and_says_what_it_rea
     assert out.stdout.startswith("not marked: ") and "read: spoa, spoa-robust, poa" in out.stdout
     out = meshmark_cli(f"meshmark detect marked.ply --key {PLAIN} --scheme spoa", tmp_path)
     assert out.stdout.startswith("not marked: z = ") and "≤ 4.75" in out.stdout and "read:" not in out.stdout
+
+
+def test_the_detect_help_names_the_searched_schemes(tmp_path):
+    text = " ".join(meshmark_cli("meshmark detect --help", tmp_path).stdout.split())
+    said = text.split("--scheme SCHEME", 1)[1].split("--param", 1)[0]
+    assert all(name in said for name in SEARCHED_SCHEMES) and f"p_fa/{len(SEARCHED_SCHEMES)}" in said
