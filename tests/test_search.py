@@ -94,5 +94,5 @@ def test_the_command_line_finds_the_mark_without_the_scheme_and_says_what_it_rea
 
 def test_the_detect_help_names_the_searched_schemes(tmp_path):
     text = " ".join(meshmark_cli("meshmark detect --help", tmp_path).stdout.split())
-    said = text.split("--scheme SCHEME registered", 1)[1].split("--param", 1)[0]
+    said = text.split("--scheme SCHEME registered", 1)[1].split("--param NAME=VALUE", 1)[0]
     assert all(name in said for name in SEARCHED_SCHEMES) and f"p_fa/{len(SEARCHED_SCHEMES)}" in said
