@@ -785,3 +785,23 @@ def test_cotan_needs_faces_and_a_positive_scale(small):
         build_operator("cotan", V, F, scale=0)
     with pytest.raises(Exception, match="no faces"):
         build_operator("cotan", V, np.zeros((0, 3), dtype=np.int64))
+
+
+def test_edge_pattern_by_packed_sort_equals_the_stable_argsort():
+    """The packed sort (key and position in one integer) and the stable argsort it replaces give
+    the same edges and corner map; a vertex count too large to pack takes the argsort."""
+    from meshmark.geometry import edge_pattern
+
+    faces = data.load("bunny-small").faces
+    n = int(faces.max()) + 1
+    F = np.asarray(faces, dtype=np.int64)
+    first, second = F[:, [1, 2, 0]].ravel(), F[:, [2, 0, 1]].ravel()
+    keys = np.minimum(first, second) * n + np.maximum(first, second)
+    order = np.argsort(keys, kind="stable")
+    new = np.concatenate(([True], keys[order][1:] != keys[order][:-1]))
+    corner_edge = np.empty(keys.size, dtype=np.int64)
+    corner_edge[order] = np.cumsum(new) - 1
+    want = (keys[order][new] // n, keys[order][new] % n, corner_edge)
+    for vertex_count in (n, 2**31):  # packed; too large to pack (n² alone needs 63 bits)
+        got = edge_pattern(faces.copy(), vertex_count)  # a copy: the cache is keyed by the array
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
