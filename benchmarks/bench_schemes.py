@@ -148,12 +148,16 @@ def main() -> None:
                 sweep.embed(mesh, f"bench-key-{i:04d}")
             warm = median_time(lambda i, m=mesh, s=sweep: s.embed(m, f"bench-key-{i:04d}"), repeat)
             marked, _ = fresh().embed(mesh, "bench-key-0000")
+            # a copy per call, made before the clock starts: a suspect mesh is new each time, and
+            # nothing cached by its arrays (the cotangent edge pattern) may carry over
+            suspects = [Mesh(marked.vertices.copy(), marked.faces.copy(), marked.name) for _ in range(repeat)]
             raw = median_time(
-                lambda i, m=marked: (s := fresh()).ratios(s.prepare(m), ["bench-key-0000"]), repeat
+                lambda i, m=suspects: (s := fresh()).ratios(s.prepare(m[i]), ["bench-key-0000"]), repeat
             )
+            suspects = [Mesh(marked.vertices.copy(), marked.faces.copy(), marked.name) for _ in range(repeat)]
             n_ref = 64 if name == "poa" else 256
             calibrated = median_time(
-                lambda i, m=marked, n=n_ref: fresh().detect(m, "bench-key-0000", n_reference=n), repeat
+                lambda i, m=suspects, n=n_ref: fresh().detect(m[i], "bench-key-0000", n_reference=n), repeat
             )
             auto = "always" if mesh.n_vertices >= compiled.MIN_VERTICES else "never"  # what auto picks
             timed_fresh = name == "spoa" and mode == auto
@@ -189,7 +193,8 @@ def main() -> None:
           f"{detect_cli:.2f} s")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB (medians of {args.repeat} runs; "
-          "'detect' = prepare + one key's D_w, 'calibrated' = z-score against reference keys; "
+          "'detect' = prepare + one key's D_w, 'calibrated' = z-score against reference keys, each on "
+          "a new copy of the marked mesh; "
           "embed: a different key per run, passes = their median; warm = the same embeds by one scheme "
           "object, operator and key intervals cached, as in a sweep; new process = one SPOA embed in a "
           "new process with the default MESHMARK_COMPILED=auto, numba loaded only for large meshes; "
