@@ -24,6 +24,7 @@ Readings of the paper (``docs/method.md``):
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -113,6 +114,20 @@ class Pattern(NamedTuple):
     shape: tuple[int, int]
 
 
+#: operator -> (its support, the support plus the identity): an embedding prepares its mesh at
+#: every pass with the same operator
+_PATTERNS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _support_patterns(op) -> tuple[Pattern | sp.csr_matrix, Pattern]:
+    """The operator's support and the support plus the identity, built once per operator."""
+    found = _PATTERNS.get(op)
+    if found is None:
+        support = _support_pattern(op)
+        found = _PATTERNS[op] = (support, _with_self(support))
+    return found
+
+
 def _support_pattern(op) -> Pattern | sp.csr_matrix:
     """The operator's support: from its edge list where it keeps one (the ring-1 mean, without
     importing scipy.sparse), else its sparse matrix."""
@@ -121,12 +136,19 @@ def _support_pattern(op) -> Pattern | sp.csr_matrix:
         return op.support.tocsr()
     u, v = edges()
     n = op.valid.size
-    # u < v, sorted by (u, v): every (v, u) before every (u, v) gives each row ascending columns
-    rows, cols = np.concatenate((v, u)), np.concatenate((u, v))
-    by_row = np.argsort(rows, kind="stable")
+    rows, cols = np.concatenate((u, v)).astype(np.int64), np.concatenate((v, u)).astype(np.int64)
+    bits = max(1, (n - 1).bit_length())
+    if 2 * bits > 63:  # cannot pack: sort by row, then column
+        order = np.lexsort((cols, rows))
+        rows, cols = rows[order], cols[order]
+    else:  # (row, column) packed in one integer: one sort orders the entries as CSR wants them
+        packed = (rows << bits) | cols
+        packed.sort()
+        cols = packed & ((1 << bits) - 1)
+        rows = packed >> bits
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    return Pattern(indptr, cols[by_row].astype(np.int64), (n, n))
+    return Pattern(indptr, cols, (n, n))
 
 
 def _with_self(support: Pattern | sp.csr_matrix) -> Pattern:
@@ -309,7 +331,7 @@ class POA(Scheme):
             orders.append(o)
         return PoaPrepared(
             theta=(thetas[0], thetas[1]), order=(orders[0], orders[1]), sign=sign,
-            support=(support := _support_pattern(op)), with_self=_with_self(support),
+            support=(patterns := _support_patterns(op))[0], with_self=patterns[1],
             n_valid=int(valid.sum()),
             n_unused=int((~valid).sum()), name=mesh.name,
         )
