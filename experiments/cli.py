@@ -336,8 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Detect the key's mark in INPUT. The first line is the verdict; --json "
                        "prints every field.", epilog=schemes_epilog, formatter_class=raw)
     p.add_argument("input")
-    scheme_args(p, "the key file's; with a plain key and no --param, spoa, spoa-robust and poa in turn, "
-                "each at p_fa/3")
+    scheme_args(p, "the key file's; with a plain key and no --param, spoa, spoa-robust, poa, cho-1 and "
+                "cho-2 in turn, each at p_fa/5")
     p.add_argument("--n-reference", type=int, default=256, help="reference keys for the null (default 256)")
     p.add_argument("--p-fa", type=float, default=1e-6, help="false-alarm rate of the decision (default 1e-6)")
     p.add_argument("--detect-seconds", type=float, help="time limit of the detection "

@@ -108,9 +108,10 @@ def detect(
     records settings gives the scheme and parameters, as for :func:`embed` (parameters that only
     detection reads may differ from the key's).
 
-    A plain key (a string or an integer) with no ``scheme`` and no parameters is read by each of
-    :data:`meshmark.search.SEARCHED_SCHEMES` with its defaults (``spoa``, ``spoa-robust``,
-    ``poa``) until one finds the mark, each at ``p_fa / 3`` (:func:`meshmark.search.detect_any`):
+    A plain key (a string or an integer) with no ``scheme`` and no parameters is read by each
+    built-in scheme (:data:`meshmark.search.SEARCHED_SCHEMES`: ``spoa``, ``spoa-robust``, ``poa``,
+    ``cho-1``, ``cho-2``) with its defaults until one finds the mark, each at ``p_fa / 5``
+    (:func:`meshmark.search.detect_any`):
     a mark embedded with any of them at its defaults is found without naming it, and ``p_fa``
     bounds the whole search.  ``result.scheme`` names the scheme that decided.
     """

@@ -18,9 +18,10 @@ from .keys import DEFAULT_SCHEME, KeyLike
 from .mesh import Mesh
 from .schemes import DetectionResult, get_scheme, scheme_names
 
-#: the schemes a plain key is read with, in this order: the default first, then the decimation-robust
-#: mark, then the paper's first scheme
-SEARCHED_SCHEMES: tuple[str, ...] = (DEFAULT_SCHEME, "spoa-robust", "poa")
+#: the schemes a plain key is read with, in this order: every built-in scheme, the default first, then
+#: the decimation-robust mark, the paper's first scheme and the two noise-robust comparison schemes
+#: (a plugin's scheme is read only when named)
+SEARCHED_SCHEMES: tuple[str, ...] = (DEFAULT_SCHEME, "spoa-robust", "poa", "cho-1", "cho-2")
 
 
 def detect_any(

@@ -33,10 +33,11 @@ def test_a_plain_key_finds_a_spoa_robust_mark_that_the_default_scheme_misses(rob
     result = meshmark.detect(robust_marked, PLAIN)
     assert result.detected and result.scheme == "spoa-robust"
     assert result.details["searched"] == ["spoa", "spoa-robust"]  # stopped at the first that found it
-    assert result.p_fa == 1e-6 and result.details["per_scheme_p_fa"] == pytest.approx(1e-6 / 3)
-    assert result.threshold == pytest.approx(ndtri(1 - 1e-6 / 3))
-    alone = get_scheme("spoa-robust").detect(robust_marked, PLAIN, p_fa=1e-6 / 3)
-    assert result.score == alone.score and result.p_value == pytest.approx(min(1.0, 3 * alone.p_value))
+    k = len(SEARCHED_SCHEMES)
+    assert result.p_fa == 1e-6 and result.details["per_scheme_p_fa"] == pytest.approx(1e-6 / k)
+    assert result.threshold == pytest.approx(ndtri(1 - 1e-6 / k))
+    alone = get_scheme("spoa-robust").detect(robust_marked, PLAIN, p_fa=1e-6 / k)
+    assert result.score == alone.score and result.p_value == pytest.approx(min(1.0, k * alone.p_value))
 
 
 def test_an_unmarked_mesh_is_read_by_every_scheme_and_stays_unmarked(horse):
@@ -46,11 +47,23 @@ def test_an_unmarked_mesh_is_read_by_every_scheme_and_stays_unmarked(horse):
     assert result.threshold > ndtri(1 - 1e-6)
 
 
-def test_a_poa_mark_is_found_last():
-    mesh = data.load("bunny-small")
-    marked, _ = meshmark.embed(mesh, PLAIN, scheme="poa")
+@pytest.mark.parametrize("scheme", ["poa", "cho-2"])
+def test_a_mark_of_any_built_in_scheme_is_found_in_its_turn(scheme):
+    mesh = data.load("bunny")
+    marked, _ = meshmark.embed(mesh, PLAIN, scheme=scheme)
     result = meshmark.detect(marked, PLAIN, n_reference=64)
-    assert result.detected and result.scheme == "poa" and result.details["searched"] == list(SEARCHED_SCHEMES)
+    turn = SEARCHED_SCHEMES.index(scheme) + 1
+    assert result.detected and result.scheme == scheme
+    assert result.details["searched"] == list(SEARCHED_SCHEMES[:turn])
+
+
+def test_every_built_in_scheme_is_searched():
+    import subprocess
+    import sys
+
+    script = "import meshmark; print(' '.join(sorted(meshmark.scheme_names())))"  # a process without plugins
+    built_in = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert sorted(SEARCHED_SCHEMES) == built_in.stdout.split() and SEARCHED_SCHEMES[0] == "spoa"
 
 
 def test_a_named_scheme_a_parameter_or_a_key_with_settings_reads_one_scheme(robust_marked):
@@ -75,7 +88,7 @@ def test_a_scheme_that_cannot_read_the_mesh_is_skipped_and_said(horse, monkeypat
 
     monkeypatch.setattr(type(get_scheme("poa")), "detect", refuse)
     result = meshmark.detect(horse, PLAIN)
-    assert result.details["searched"] == ["spoa", "spoa-robust"]
+    assert result.details["searched"] == [name for name in SEARCHED_SCHEMES if name != "poa"]
     assert result.details["search_errors"] == {"poa": "too few vertices for poa here"}
 
 
@@ -85,9 +98,9 @@ def test_the_command_line_finds_the_mark_without_the_scheme_and_says_what_it_rea
     out = meshmark_cli(f"meshmark detect marked.ply --key {PLAIN}", tmp_path)
     assert out.returncode == 0 and out.stdout.startswith("marked: z = "), out.stdout
     assert "scheme spoa-robust" in out.stdout and "read: spoa, spoa-robust" in out.stdout
-    assert "each at p_fa/3, so that p_fa 1e-06 bounds the whole search" in out.stdout
+    assert "each at p_fa/5, so that p_fa 1e-06 bounds the whole search" in out.stdout
     out = meshmark_cli(f"meshmark detect horse --key {PLAIN}", tmp_path)
-    assert out.stdout.startswith("not marked: ") and "read: spoa, spoa-robust, poa" in out.stdout
+    assert out.stdout.startswith("not marked: ") and f"read: {', '.join(SEARCHED_SCHEMES)}" in out.stdout
     out = meshmark_cli(f"meshmark detect marked.ply --key {PLAIN} --scheme spoa", tmp_path)
     assert out.stdout.startswith("not marked: z = ") and "≤ 4.75" in out.stdout and "read:" not in out.stdout
 
