@@ -163,6 +163,34 @@ def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 _EDGE_PATTERNS: dict[int, tuple[weakref.ref, tuple]] = {}
 
 
+def sorted_pairs(major: np.ndarray, major_bound: int, minor: np.ndarray,
+                 minor_bound: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs ``(major, minor)`` (non-negative integers below their bounds) in lexicographic
+    order: one sort of plain integers with each pair packed in one, where the bits fit (3.5x faster
+    than a stable argsort on a mesh's corners), else ``np.lexsort``.
+
+    Examples
+    --------
+    >>> sorted_pairs(np.array([2, 0, 2]), 3, np.array([1, 5, 0]), 6)
+    (array([0, 2, 2]), array([5, 0, 1]))
+    """
+    major, minor = np.asarray(major, dtype=np.int64), np.asarray(minor, dtype=np.int64)
+    minor_bits = max(1, (int(minor_bound) - 1).bit_length())
+    if max(1, (int(major_bound) - 1).bit_length()) + minor_bits > 63:
+        order = np.lexsort((minor, major))
+        return major[order], minor[order]
+    packed = (major << minor_bits) | minor
+    packed.sort()
+    return packed >> minor_bits, packed & ((1 << minor_bits) - 1)
+
+
+def row_pointers(rows: np.ndarray, n: int) -> np.ndarray:
+    """CSR ``indptr`` (length ``n + 1``) of entries whose sorted row indices are ``rows``."""
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return indptr
+
+
 def edge_pattern(faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(u, v, corner_edge)``: the undirected edges ``u < v`` and, for each face's edge opposite
     its corner ``k`` (flattened face-major, ``3·F`` entries), the index of that edge.
@@ -180,17 +208,8 @@ def edge_pattern(faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.
     first = F[:, [1, 2, 0]].ravel()  # the edge opposite corner k joins corners k+1 and k+2
     second = F[:, [2, 0, 1]].ravel()
     keys = np.minimum(first, second) * n + np.maximum(first, second)
-    index_bits = max(1, (keys.size - 1).bit_length())
-    if (n * n).bit_length() + index_bits <= 63:
-        # each key with its position in the low bits: one sort of plain integers gives the stable
-        # argsort (3.5x faster than argsort(kind="stable") on the Bunny's 208k corners)
-        packed = (keys << index_bits) | np.arange(keys.size, dtype=np.int64)
-        packed.sort()
-        order = packed & ((1 << index_bits) - 1)
-        ordered = packed >> index_bits
-    else:
-        order = np.argsort(keys, kind="stable")
-        ordered = keys[order]
+    # each key with its position: sorted, the pairs give the stable argsort
+    ordered, order = sorted_pairs(keys, n * n, np.arange(keys.size), keys.size)
     new = np.concatenate(([True], ordered[1:] != ordered[:-1]))
     corner_edge = np.empty(keys.size, dtype=np.int64)
     corner_edge[order] = np.cumsum(new) - 1

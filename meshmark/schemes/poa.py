@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from ..errors import ConfigError, InsufficientVerticesError
+from ..geometry import row_pointers, sorted_pairs
 from ..keys import KeyLike, key_streams
 from ..mesh import Mesh
 from ..metrics import snr_db
@@ -136,19 +137,8 @@ def _support_pattern(op) -> Pattern | sp.csr_matrix:
         return op.support.tocsr()
     u, v = edges()
     n = op.valid.size
-    rows, cols = np.concatenate((u, v)).astype(np.int64), np.concatenate((v, u)).astype(np.int64)
-    bits = max(1, (n - 1).bit_length())
-    if 2 * bits > 63:  # cannot pack: sort by row, then column
-        order = np.lexsort((cols, rows))
-        rows, cols = rows[order], cols[order]
-    else:  # (row, column) packed in one integer: one sort orders the entries as CSR wants them
-        packed = (rows << bits) | cols
-        packed.sort()
-        cols = packed & ((1 << bits) - 1)
-        rows = packed >> bits
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    return Pattern(indptr, cols, (n, n))
+    rows, cols = sorted_pairs(np.concatenate((u, v)), n, np.concatenate((v, u)), n)  # CSR order
+    return Pattern(row_pointers(rows, n), cols, (n, n))
 
 
 def _with_self(support: Pattern | sp.csr_matrix) -> Pattern:
@@ -159,8 +149,7 @@ def _with_self(support: Pattern | sp.csr_matrix) -> Pattern:
     off = indices != rows
     if not off.all():  # a support that holds its own vertex: the diagonal once
         rows, indices = rows[off], indices[off]
-        indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        indptr = row_pointers(rows, n)
     below = np.bincount(rows[indices < rows], minlength=n)  # each row's columns left of the diagonal
     merged = np.insert(indices, indptr[:-1] + below, np.arange(n))
     return Pattern(indptr + np.arange(n + 1), merged, (n, n))
