@@ -143,18 +143,16 @@ def _statistic_text(scheme) -> str:
 
 def cmd_detect(args: argparse.Namespace) -> int:
     from meshmark.keys import Key, canonical_key, key_fingerprint
-    from meshmark.search import SEARCHED_SCHEMES
+    from meshmark.search import SEARCHED_SCHEMES, detect_any, reads_every_scheme
 
     key = _read_key(args)
-    # a plain key with no --scheme and no --param: every built-in scheme is tried (meshmark.search)
-    search = args.scheme is None and not args.param and not (isinstance(key, Key) and key.settings)
+    search = reads_every_scheme(key, args.scheme, args.param)  # a plain key, no --scheme or --param
     scheme = None if search else _scheme(args, key, detecting=True)
     limits = _limits(args)
     mesh = _load_mesh(args.input, args)
     with limits.time_limit(f"detection of {args.input}"):
         if search:
             from meshmark import get_scheme
-            from meshmark.search import detect_any
 
             result = detect_any(mesh, canonical_key(key), n_reference=args.n_reference, p_fa=args.p_fa)
             scheme = get_scheme(result.scheme)

@@ -119,9 +119,9 @@ def detect(
 
     n_reference = DEFAULT_N_REFERENCE if n_reference is None else n_reference
     p_fa = DEFAULT_P_FA if p_fa is None else p_fa
-    if scheme is None and not params and not (isinstance(key, Key) and key.settings):
-        from .search import detect_any
+    from .search import detect_any, reads_every_scheme
 
+    if reads_every_scheme(key, scheme, params):
         return detect_any(mesh, canonical_key(key), n_reference=n_reference, p_fa=p_fa)
     return resolve_scheme(key, scheme, params, detecting=True).detect(
         mesh, canonical_key(key), n_reference=n_reference, p_fa=p_fa)

@@ -14,7 +14,7 @@ import dataclasses
 from collections.abc import Sequence
 
 from .errors import ConfigError, MeshmarkError
-from .keys import DEFAULT_SCHEME, KeyLike
+from .keys import DEFAULT_SCHEME, Key, KeyLike
 from .mesh import Mesh
 from .schemes import DetectionResult, get_scheme, scheme_names
 
@@ -22,6 +22,21 @@ from .schemes import DetectionResult, get_scheme, scheme_names
 #: the decimation-robust mark, the paper's first scheme and the two noise-robust comparison schemes
 #: (a plugin's scheme is read only when named)
 SEARCHED_SCHEMES: tuple[str, ...] = (DEFAULT_SCHEME, "spoa-robust", "poa", "cho-1", "cho-2")
+
+
+def reads_every_scheme(key: KeyLike, scheme: object = None, params: object = None) -> bool:
+    """Whether a detection of ``key`` searches (:func:`detect_any`): no scheme and no parameters
+    given, and a key that records no settings.
+
+    Examples
+    --------
+    >>> from meshmark.keys import Key
+    >>> reads_every_scheme("plain-key"), reads_every_scheme("plain-key", "spoa")
+    (True, False)
+    >>> reads_every_scheme(Key("plain-key", "spoa", {}))
+    False
+    """
+    return scheme is None and not params and not (isinstance(key, Key) and key.settings)
 
 
 def detect_any(
@@ -94,4 +109,4 @@ def detect_any(
         p_value_empirical=min(1.0, chosen.p_value_empirical * len(names)), details=details)
 
 
-__all__ = ["SEARCHED_SCHEMES", "detect_any"]
+__all__ = ["SEARCHED_SCHEMES", "detect_any", "reads_every_scheme"]
