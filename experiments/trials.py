@@ -229,15 +229,18 @@ def _readers(task: dict, scheme) -> list[tuple[dict, Any]]:
 def _score_readers(
     readers: list[tuple[dict, Any]], mesh: Mesh, keys: Sequence[str], n_reference: int, p_fa: float
 ) -> list[tuple[dict, list, float]]:
-    """Every reader's scores of ``keys`` on ``mesh``, prepared once (readings differ only in
-    what detection reads); with each reader's detection time, the preparation included."""
-    start = time.perf_counter()
-    prepared = readers[0][1].prepare(mesh)
-    t_prepare = time.perf_counter() - start
+    """Every reader's scores of ``keys`` on ``mesh``, prepared once per kind of preparation
+    (readings differ only in what detection reads); with each reader's detection time, its
+    preparation included."""
+    prepared: dict[tuple, tuple[Any, float]] = {}
     out = []
     for base, scheme in readers:
+        if scheme.preparation not in prepared:
+            start = time.perf_counter()
+            prepared[scheme.preparation] = scheme.prepare(mesh), time.perf_counter() - start
+        read, t_prepare = prepared[scheme.preparation]
         start = time.perf_counter()
-        scores, _ = score_keys(scheme, mesh, keys, n_reference, prepared=prepared, p_fa=p_fa)
+        scores, _ = score_keys(scheme, mesh, keys, n_reference, prepared=read, p_fa=p_fa)
         out.append((base, scores, t_prepare + time.perf_counter() - start))
     return out
 

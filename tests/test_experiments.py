@@ -713,6 +713,23 @@ def test_readings_give_the_rows_of_separate_settings_without_embedding_again(tmp
     assert not np.allclose(a.loc[~same_b, "embed_ratio"], b.loc[~same_b, "embed_ratio"])
 
 
+def test_a_reading_that_prepares_apart_gives_the_rows_of_a_separate_setting(tmp_path):
+    common = {"meshes": ["bunny-small"], "keys": {"correct": 3, "wrong": 3, "seed": 2},
+              "attacks": [{"name": "simplify", "levels": [0.0, 0.3]}]}
+    base = {"name": "spoa-robust"}
+    read = write_config(tmp_path, name="read", scheme={**base, "readings": [{"whiten": True}]}, **common)
+    separate = _schemes_config(tmp_path, "separate", [base, {**base, "whiten": True}], **common)
+    assert resolve_config(read).embedded_by == [0, 0]
+    quiet_run(read, tmp_path / "out-read")
+    quiet_run(separate, tmp_path / "out-separate")
+    a, b = read_trials(tmp_path / "out-read"), read_trials(tmp_path / "out-separate")
+    assert compare_trials(a, b)
+    whitened = a["setting_index"] == 1
+    plain = a.loc[~whitened].sort_values(["attack_index", "level_index", "key_kind", "key_index"])
+    other = a.loc[whitened].sort_values(["attack_index", "level_index", "key_kind", "key_index"])
+    assert not np.allclose(plain["raw_score"].to_numpy(), other["raw_score"].to_numpy())
+
+
 def test_a_label_names_the_setting_and_its_readings_without_changing_the_rows(tmp_path):
     common = {"meshes": ["bunny-small"], "keys": {"correct": 3, "wrong": 3, "seed": 1},
               "attacks": [{"name": "simplify", "levels": [0.0, 0.3]}]}

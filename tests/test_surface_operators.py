@@ -779,6 +779,21 @@ def test_cotan_scale_embedding_shrinks_the_side_as_asked(small_bunny):
     assert marked_reading < scheme.ratios(scheme.prepare(small_bunny), ["cotan-embedding-key"])[0]
 
 
+def test_cotan_noise_gain_is_the_spread_that_noise_in_r_gives_d_r(small):
+    V, F, P = small
+    op = build_operator("cotan", V, F)
+    W = op.radial_weights_t.T.toarray()
+    rows = np.linalg.norm(np.eye(W.shape[0]) - W, axis=1)  # d_r = (I − W) r
+    valid = op.valid
+    np.testing.assert_allclose(op.noise_gain[valid], rows[valid], rtol=1e-10)
+    assert np.isnan(op.noise_gain[~valid]).all()
+    # and by sampling: unit noise in r spreads each d_r by its gain
+    rng = np.random.default_rng(3)
+    noise = rng.normal(size=(4000, V.shape[0]))
+    spread = (noise - noise @ W.T).std(axis=0)
+    np.testing.assert_allclose(spread[valid], op.noise_gain[valid], rtol=0.08)
+
+
 def test_cotan_needs_faces_and_a_positive_scale(small):
     V, F, _ = small
     with pytest.raises(ConfigError, match="scale"):

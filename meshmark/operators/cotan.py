@@ -85,6 +85,25 @@ class CotanOperator(NeighbourhoodOperator):
             self._degree = np.bincount(u, weights=w, minlength=n) + np.bincount(v, weights=w, minlength=n)
         return self._degree
 
+    @property
+    def noise_gain(self) -> np.ndarray:
+        """Per vertex, the standard deviation of ``d_r = τ M⁻¹ L r`` when ``r`` carries independent
+        noise of unit variance: the 2-norm of row ``i`` of ``I − W``,
+        ``τ/m_i · √((Σ_j w_ij)² + Σ_j w_ij²)`` (NaN where ``valid`` is False).
+
+        Examples
+        --------
+        >>> from meshmark import data
+        >>> from meshmark.operators import build_operator
+        >>> mesh = data.load("bunny-small")
+        >>> op = build_operator("cotan", mesh.vertices, mesh.faces)
+        >>> bool(np.all(op.noise_gain[op.valid] > 0))
+        True
+        """
+        n, u, v, w = self._n, self._u, self._v, self._w
+        squares = np.bincount(u, weights=w * w, minlength=n) + np.bincount(v, weights=w * w, minlength=n)
+        return self._coef * np.sqrt(self.degree * self.degree + squares)
+
     def laplacian_of(self, radii: np.ndarray) -> np.ndarray:
         """``L r``: per vertex ``Σ_j w_ij (r_i − r_j)`` over its edges."""
         r = np.asarray(radii, dtype=np.float64)

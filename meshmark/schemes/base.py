@@ -261,6 +261,12 @@ class Scheme(ABC):
         """
         return frozenset()
 
+    @property
+    def preparation(self) -> tuple:
+        """How :meth:`prepare` reads a mesh beyond the embedding's parameters: settings that embed
+        alike and have equal preparations may share one prepared mesh.  Empty by default."""
+        return ()
+
     @abstractmethod
     def embed(self, mesh: Mesh, key: KeyLike) -> tuple[Mesh, EmbedReport]:
         """Return the watermarked mesh (same faces, count and order) and a report."""

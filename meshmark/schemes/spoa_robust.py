@@ -35,6 +35,7 @@ from ..params import DEPENDS, Param, show
 from .base import EmbedReport, register_scheme
 from .common import FRAME, MIN_EIGENGAP, make_report, radial_move
 from .spoa import SPOA
+from .spoa_tails import SpoaPrepared, prepared_from
 
 #: ``scale``: shrink the whole labelled side; ``cut``: the paper's G1/G2 (move the tail into (0, bσ))
 EMBEDDINGS = ("scale", "cut")
@@ -66,7 +67,7 @@ _MESH_AMOUNTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 #: parameters that only detection reads when the embedding is ``scale``: the calibration's cache
 #: key leaves them out, so that settings which differ only in them share one calibration
-_DETECTION_ONLY = ("b", "statistic", "thresholds")
+_DETECTION_ONLY = ("b", "statistic", "thresholds", "whiten")
 
 #: defaults per embedding: ``scale`` at its measured best, ``cut`` at the paper's values
 DEFAULTS = {
@@ -257,6 +258,10 @@ class SpoaRobust(SPOA):
         Param("refresh", "int", DEPENDS, "scale only: corrections against the marked mesh's own operator and "
               "frame (for cotan and heat, whose weights move with the vertices)", low=0, high=10,
               default_text="10 with embedding=scale, 0 with cut"),
+        Param("whiten", "bool", False, "detection only (embedding=scale, operator=cotan): divide each "
+              "vertex's d_r by its noise gain, the spread that noise in r gives it, before counting; "
+              "the same marks read more surely without attack and under quantisation, less at 70 % "
+              "decimation"),
         Param("snr_margin_db", "float", 0.0, "snr_db=spoa-mesh only: aim the reference keys' mean SNR this "
               "many dB above the paper's spoa; auto: two standard errors", unit="dB", low=0, high=10,
               also=("auto",)),
@@ -307,6 +312,11 @@ class SpoaRobust(SPOA):
                                    f"got thresholds = {show(p['thresholds'])} with statistic={statistic!r}")
         if "snr_margin_db" in params:
             self._set_margin(p["snr_margin_db"])
+        if p["whiten"]:
+            if embedding != "scale" or p["operator"] != "cotan":
+                raise self.param_error(f"whiten applies only to embedding='scale' with operator='cotan', got "
+                                       f"embedding={embedding!r}, operator={p['operator']!r}")
+            self._params["whiten"] = True  # only when set: other settings keep their parameters
 
     def _set_margin(self, margin) -> None:
         """Keep a checked ``snr_margin_db`` (only when not 0: settings without a margin keep their
@@ -322,6 +332,24 @@ class SpoaRobust(SPOA):
         """With ``embedding="scale"``, ``b``, ``statistic`` and ``thresholds`` (the shrink does not
         read ``b``; the cut does)."""
         return frozenset(_DETECTION_ONLY) if self._params["embedding"] == "scale" else frozenset()
+
+    @property
+    def preparation(self) -> tuple:
+        """``("whiten",)`` when ``whiten`` is set: such a setting prepares a suspect mesh apart."""
+        return ("whiten",) if self._params.get("whiten") else ()
+
+    def prepare(self, mesh: Mesh) -> SpoaPrepared:
+        if not self._params.get("whiten"):
+            return super().prepare(mesh)
+        op = self._operator(mesh)
+        frame = self._frame(mesh.vertices, mesh.faces, mesh.name)
+        r, theta = frame.polar(mesh.vertices)
+        d = r - op(mesh.vertices - frame.centre)  # eq 16
+        # beyond the paper: each d_r in units of the spread noise in r gives it, so that the
+        # vertices whose weights amplify noise most do not set every interval's σ (docs/robust.md)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = d / op.noise_gain
+        return prepared_from(theta, d, op.valid, mesh.name)
 
     def ratios_by_orientation(self, prepared, keys) -> np.ndarray:
         if self._params["statistic"] == "tail":
