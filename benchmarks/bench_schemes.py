@@ -130,6 +130,7 @@ def main() -> None:
             ("spoa eq14", "spoa", {"operator": "bezier"}, "always"),
             ("poa", "poa", {"n_marks": 300}, "never"),
             ("spoa-robust", "spoa-robust", {}, "auto"),
+            ("robust whiten", "spoa-robust", {"whiten": True}, "auto"),
         ):
             os.environ["MESHMARK_COMPILED"] = mode
 
@@ -167,11 +168,11 @@ def main() -> None:
             rows.append((mesh.name, mesh.n_vertices, label, embed, warm, new_process, raw, calibrated, n_ref,
                          passes, snr))
         os.environ.pop("MESHMARK_COMPILED")
-    print(f"{'mesh':<28}{'vertices':>9} {'scheme':<11}{'embed s':>9}{'warm s':>8}{'new process s':>15}"
+    print(f"{'mesh':<28}{'vertices':>9} {'scheme':<14}{'embed s':>9}{'warm s':>8}{'new process s':>15}"
           f"{'detect s':>10}{'calibrated s':>14}{'refs':>6}{'passes':>7}{'SNR dB':>8}")
     for mesh_name, n, label, embed, warm, new_process, raw, calibrated, n_ref, passes, snr in rows:
         shown = "" if new_process != new_process else f"{new_process:.3f}"
-        print(f"{mesh_name[-28:]:<28}{n:>9} {label:<11}{embed:>9.3f}{warm:>8.3f}{shown:>15}{raw:>10.3f}"
+        print(f"{mesh_name[-28:]:<28}{n:>9} {label:<14}{embed:>9.3f}{warm:>8.3f}{shown:>15}{raw:>10.3f}"
               f"{calibrated:>14.3f}{n_ref:>6}{passes:>7.0f}{snr:>8.2f}")
     by = {(row[0], row[2]): row for row in rows}
     for mesh in meshes:
@@ -182,11 +183,15 @@ def main() -> None:
                   f"detect {eq14[6] / eq11[6]:.1f}x")
     for mesh in meshes:
         spoa, robust = by.get((mesh.name, "spoa numpy")), by.get((mesh.name, "spoa-robust"))
+        whitened = by.get((mesh.name, "robust whiten"))
         if spoa and robust:
             print(f"spoa-robust against spoa on {mesh.name} (same run): embed {robust[3] / spoa[3]:.1f}x "
                   f"cold, "
                   f"{robust[4] / spoa[4]:.1f}x warm; detect {robust[6] / spoa[6]:.1f}x, calibrated "
                   f"{robust[7] / spoa[7]:.1f}x (target 2x)")
+        if spoa and whitened:
+            print(f"spoa-robust read whitened (whiten=True) against spoa on {mesh.name}: detect "
+                  f"{whitened[6] / spoa[6]:.1f}x, calibrated {whitened[7] / spoa[7]:.1f}x")
     embed_cli, detect_cli = command_line_times(meshmark.data.path("bunny"), min(args.repeat, 5))
     print(f"command line on the Bunny (a new process each, imports included): meshmark embed "
           f"{embed_cli:.2f} s (its own verification, a detection, included), meshmark detect "

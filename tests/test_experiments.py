@@ -717,8 +717,8 @@ def test_a_reading_that_prepares_apart_gives_the_rows_of_a_separate_setting(tmp_
     common = {"meshes": ["bunny-small"], "keys": {"correct": 3, "wrong": 3, "seed": 2},
               "attacks": [{"name": "simplify", "levels": [0.0, 0.3]}]}
     base = {"name": "spoa-robust"}
-    read = write_config(tmp_path, name="read", scheme={**base, "readings": [{"whiten": True}]}, **common)
-    separate = _schemes_config(tmp_path, "separate", [base, {**base, "whiten": True}], **common)
+    read = write_config(tmp_path, name="read", scheme={**base, "readings": [{"whiten": 1.0}]}, **common)
+    separate = _schemes_config(tmp_path, "separate", [base, {**base, "whiten": 1.0}], **common)
     assert resolve_config(read).embedded_by == [0, 0]
     quiet_run(read, tmp_path / "out-read")
     quiet_run(separate, tmp_path / "out-separate")

@@ -441,23 +441,23 @@ def _contrast_by_hand(scheme, mesh, key, flip=False):
     return float(np.mean(per_threshold))
 
 
-def test_whiten_reads_the_same_marks_with_each_d_r_over_its_noise_gain(small_bunny):
-    plain, whitened = get_scheme("spoa-robust"), get_scheme("spoa-robust", whiten=True)
-    assert "whiten" not in plain.params and whitened.params["whiten"] is True
+@pytest.mark.parametrize("power", [0.5, 1.0])
+def test_whiten_reads_the_same_marks_with_each_d_r_over_its_noise_gain(small_bunny, power):
+    plain, whitened = get_scheme("spoa-robust", whiten=0), get_scheme("spoa-robust", whiten=power)
+    assert "whiten" not in plain.params and whitened.params["whiten"] == power
     assert "whiten" in whitened.detection_only_params
-    assert plain.preparation == () and whitened.preparation == ("whiten",)
+    assert plain.preparation == () and whitened.preparation == ("whiten", power)
     key = "whiten-reading-key"
     marked, _ = plain.embed(small_bunny, key)
     again, _ = whitened.embed(small_bunny, key)
     np.testing.assert_allclose(again.vertices, marked.vertices, rtol=0, atol=1e-12)  # detection only
-    # the prepared d_r is the plain one divided by the marked mesh's noise gain, vertex by vertex
+    # the prepared d_r is the plain one over the marked mesh's noise gain to the power, vertex by vertex
     op = whitened._operator(marked)
     frame = whitened._frame(marked.vertices, marked.faces, marked.name)
     r, theta = frame.polar(marked.vertices)
-    d = (r - op(marked.vertices - frame.centre)) / op.noise_gain
+    d = (r - op(marked.vertices - frame.centre)) / op.noise_gain ** power
     read = whitened.prepare(marked)
-    order = np.argsort(theta[op.valid], kind="stable")
-    np.testing.assert_allclose(np.sort(read.d_sorted[0]), np.sort(d[op.valid][order]), rtol=1e-12)
+    np.testing.assert_allclose(np.sort(read.d_sorted[0]), np.sort(d[op.valid]), rtol=1e-12)
     assert not np.allclose(np.sort(read.d_sorted[0]), np.sort(plain.prepare(marked).d_sorted[0]))
     found = whitened.detect(marked, key, n_reference=32)
     assert found.detected
@@ -469,7 +469,7 @@ def test_whiten_reads_the_same_marks_with_each_d_r_over_its_noise_gain(small_bun
 @pytest.mark.parametrize("params", [{"operator": "mean"}, {"embedding": "cut"}])
 def test_whiten_needs_the_scale_embedding_with_cotan(params):
     with pytest.raises(ConfigError, match="whiten applies only to embedding='scale' with operator='cotan'"):
-        get_scheme("spoa-robust", whiten=True, **params)
+        get_scheme("spoa-robust", whiten=0.5, **params)
 
 
 def test_tail_contrast_equals_the_per_interval_reading_and_detects(small_bunny):

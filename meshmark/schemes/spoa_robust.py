@@ -258,10 +258,10 @@ class SpoaRobust(SPOA):
         Param("refresh", "int", DEPENDS, "scale only: corrections against the marked mesh's own operator and "
               "frame (for cotan and heat, whose weights move with the vertices)", low=0, high=10,
               default_text="10 with embedding=scale, 0 with cut"),
-        Param("whiten", "bool", False, "detection only (embedding=scale, operator=cotan): divide each "
-              "vertex's d_r by its noise gain, the spread that noise in r gives it, before counting; "
-              "the same marks read more surely without attack and under quantisation, less at 70 % "
-              "decimation"),
+        Param("whiten", "float", 0.0, "detection only (embedding=scale, operator=cotan): divide each "
+              "vertex's d_r by this power of its noise gain, the spread that noise in r gives it, before "
+              "counting: 0 reads d_r as it is, 1 in units of that spread; the same marks either way",
+              low=0, high=1),
         Param("snr_margin_db", "float", 0.0, "snr_db=spoa-mesh only: aim the reference keys' mean SNR this "
               "many dB above the paper's spoa; auto: two standard errors", unit="dB", low=0, high=10,
               also=("auto",)),
@@ -315,8 +315,9 @@ class SpoaRobust(SPOA):
         if p["whiten"]:
             if embedding != "scale" or p["operator"] != "cotan":
                 raise self.param_error(f"whiten applies only to embedding='scale' with operator='cotan', got "
-                                       f"embedding={embedding!r}, operator={p['operator']!r}")
-            self._params["whiten"] = True  # only when set: other settings keep their parameters
+                                       f"whiten = {show(p['whiten'])} with embedding={embedding!r}, "
+                                       f"operator={p['operator']!r}")
+            self._params["whiten"] = float(p["whiten"])  # only when set: other settings keep their parameters
 
     def _set_margin(self, margin) -> None:
         """Keep a checked ``snr_margin_db`` (only when not 0: settings without a margin keep their
@@ -335,8 +336,8 @@ class SpoaRobust(SPOA):
 
     @property
     def preparation(self) -> tuple:
-        """``("whiten",)`` when ``whiten`` is set: such a setting prepares a suspect mesh apart."""
-        return ("whiten",) if self._params.get("whiten") else ()
+        """``("whiten", power)`` when ``whiten`` is set: such a setting prepares a suspect mesh apart."""
+        return ("whiten", self._params["whiten"]) if self._params.get("whiten") else ()
 
     def prepare(self, mesh: Mesh) -> SpoaPrepared:
         if not self._params.get("whiten"):
@@ -345,10 +346,10 @@ class SpoaRobust(SPOA):
         frame = self._frame(mesh.vertices, mesh.faces, mesh.name)
         r, theta = frame.polar(mesh.vertices)
         d = r - op(mesh.vertices - frame.centre)  # eq 16
-        # beyond the paper: each d_r in units of the spread noise in r gives it, so that the
+        # beyond the paper: each d_r over a power of the spread noise in r gives it, so that the
         # vertices whose weights amplify noise most do not set every interval's σ (docs/robust.md)
         with np.errstate(invalid="ignore", divide="ignore"):
-            d = d / op.noise_gain
+            d = d / op.noise_gain ** self._params["whiten"]
         return prepared_from(theta, d, op.valid, mesh.name)
 
     def ratios_by_orientation(self, prepared, keys) -> np.ndarray:
