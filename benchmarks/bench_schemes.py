@@ -130,7 +130,7 @@ def main() -> None:
             ("spoa eq14", "spoa", {"operator": "bezier"}, "always"),
             ("poa", "poa", {"n_marks": 300}, "never"),
             ("spoa-robust", "spoa-robust", {}, "auto"),
-            ("robust whiten", "spoa-robust", {"whiten": True}, "auto"),
+            ("robust whiten", "spoa-robust", {"whiten": 1.0}, "auto"),
         ):
             os.environ["MESHMARK_COMPILED"] = mode
 
@@ -190,7 +190,7 @@ def main() -> None:
                   f"{robust[4] / spoa[4]:.1f}x warm; detect {robust[6] / spoa[6]:.1f}x, calibrated "
                   f"{robust[7] / spoa[7]:.1f}x (target 2x)")
         if spoa and whitened:
-            print(f"spoa-robust read whitened (whiten=True) against spoa on {mesh.name}: detect "
+            print(f"spoa-robust read with whiten=1 against spoa on {mesh.name}: detect "
                   f"{whitened[6] / spoa[6]:.1f}x, calibrated {whitened[7] / spoa[7]:.1f}x")
     embed_cli, detect_cli = command_line_times(meshmark.data.path("bunny"), min(args.repeat, 5))
     print(f"command line on the Bunny (a new process each, imports included): meshmark embed "
