@@ -211,10 +211,15 @@ class SPOA(Scheme):
     def prepare(self, mesh: Mesh) -> SpoaPrepared:
         return self._prepare_with(mesh, self._operator(mesh))
 
-    def _prepare_with(self, mesh: Mesh, op) -> SpoaPrepared:
+    def _prepare_with(self, mesh: Mesh, op, divisor: np.ndarray | None = None) -> SpoaPrepared:
+        """:meth:`prepare` with the operator ``op``; ``divisor``: per vertex, what each ``d_r`` is
+        divided by before it is read (positive; ``spoa-robust``'s ``whiten``)."""
         frame = self._frame(mesh.vertices, mesh.faces, mesh.name)
         r, theta = frame.polar(mesh.vertices)
         d = r - op(mesh.vertices - frame.centre)  # eq 16
+        if divisor is not None:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                d = d / divisor
         return prepared_from(theta, d, op.valid, mesh.name)
 
     def info(self, prepared: SpoaPrepared) -> dict:

@@ -35,7 +35,7 @@ from ..params import DEPENDS, Param, show
 from .base import EmbedReport, register_scheme
 from .common import FRAME, MIN_EIGENGAP, make_report, radial_move
 from .spoa import SPOA
-from .spoa_tails import SpoaPrepared, prepared_from
+from .spoa_tails import SpoaPrepared
 
 #: ``scale``: shrink the whole labelled side; ``cut``: the paper's G1/G2 (move the tail into (0, bσ))
 EMBEDDINGS = ("scale", "cut")
@@ -343,14 +343,9 @@ class SpoaRobust(SPOA):
         if not self._params.get("whiten"):
             return super().prepare(mesh)
         op = self._operator(mesh)
-        frame = self._frame(mesh.vertices, mesh.faces, mesh.name)
-        r, theta = frame.polar(mesh.vertices)
-        d = r - op(mesh.vertices - frame.centre)  # eq 16
         # beyond the paper: each d_r over a power of the spread noise in r gives it, so that the
         # vertices whose weights amplify noise most do not set every interval's σ (docs/robust.md)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            d = d / op.noise_gain ** self._params["whiten"]
-        return prepared_from(theta, d, op.valid, mesh.name)
+        return self._prepare_with(mesh, op, divisor=op.noise_gain ** self._params["whiten"])
 
     def ratios_by_orientation(self, prepared, keys) -> np.ndarray:
         if self._params["statistic"] == "tail":
