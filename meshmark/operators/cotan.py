@@ -93,11 +93,11 @@ class CotanOperator(NeighbourhoodOperator):
 
         Examples
         --------
-        >>> from meshmark import data
         >>> from meshmark.operators import build_operator
-        >>> mesh = data.load("bunny-small")
-        >>> op = build_operator("cotan", mesh.vertices, mesh.faces)
-        >>> bool(np.all(op.noise_gain[op.valid] > 0))
+        >>> tetrahedron = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+        >>> op = build_operator("cotan", tetrahedron, np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
+        >>> W = op.radial_weights_t.T.toarray()  # H = W r
+        >>> bool(np.allclose(op.noise_gain, np.linalg.norm(np.eye(4) - W, axis=1)))
         True
         """
         n, u, v, w = self._n, self._u, self._v, self._w
