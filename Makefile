@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	@# setuptools warns that an editable install reads the working tree: that is the point here
 	PYTHONWARNINGS='ignore:Editable installation' $(PY) -m pip install --quiet -e '.[all,dev]'
 	@# compile the numba kernels (cut passes, membership, ring-1 neighbourhood, Bezier patch, tail
-	@# counts) once now: numba caches them
+	@# counts, cotangent edges and weights) once now: numba caches them
 	MESHMARK_COMPILED=always $(PY) -W ignore -c "import meshmark; m = meshmark.data.load('bunny-small'); meshmark.embed(m, key='compile-spoa-kernel', scheme='spoa'); s = meshmark.get_scheme('spoa', operator='bezier'); s.detect(s.embed(m, 'compile-bezier-kernel')[0], 'compile-bezier-kernel')"
 	@# and those that run only while numba is loaded, below the ring-1 kernel's size (a sweep's detection)
 	$(PY) -W ignore -c "import meshmark, meshmark.compiled as c; c.preload(); m = meshmark.data.load('bunny-small'); meshmark.detect(m, 'compile-detection-kernels'); meshmark.detect(m, 'compile-detection-kernels', scheme='spoa-robust')"

@@ -163,6 +163,16 @@ def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 _EDGE_PATTERNS: dict[int, tuple[weakref.ref, tuple]] = {}
 
 
+#: with numba loaded, the edge pattern and cotangent weights run compiled from this many vertices
+COTAN_KERNEL_MIN_VERTICES = 1000
+
+
+def _cotan_kernel(n_vertices: int) -> bool:
+    from . import compiled
+
+    return compiled.active(n_vertices, COTAN_KERNEL_MIN_VERTICES)
+
+
 def sorted_pairs(major: np.ndarray, major_bound: int, minor: np.ndarray,
                  minor_bound: int) -> tuple[np.ndarray, np.ndarray]:
     """The pairs ``(major, minor)`` (non-negative integers below their bounds) in lexicographic
@@ -205,16 +215,25 @@ def edge_pattern(faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.
     if entry is not None and entry[0]() is faces:
         return entry[1]
     F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    first = F[:, [1, 2, 0]].ravel()  # the edge opposite corner k joins corners k+1 and k+2
-    second = F[:, [2, 0, 1]].ravel()
-    keys = np.minimum(first, second) * n + np.maximum(first, second)
-    # each key with its position: sorted, the pairs give the stable argsort
-    ordered, order = sorted_pairs(keys, n * n, np.arange(keys.size), keys.size)
-    new = np.concatenate(([True], ordered[1:] != ordered[:-1]))
-    corner_edge = np.empty(keys.size, dtype=np.int64)
-    corner_edge[order] = np.cumsum(new) - 1
-    edges = ordered[new]
-    pattern = (edges // n, edges % n, corner_edge)
+    bits = max(1, (3 * F.shape[0] - 1).bit_length())
+    if _cotan_kernel(n) and max(1, (n * n - 1).bit_length()) + bits <= 63:
+        # numba is loaded: the keys packed and decoded compiled, numpy's sort between (the same arrays)
+        from .compiled import cotan as kernel
+
+        packed = kernel.packed_corner_keys(np.ascontiguousarray(F), n, bits)
+        packed.sort()
+        pattern = kernel.edges_of_sorted(packed, bits, n)
+    else:
+        first = F[:, [1, 2, 0]].ravel()  # the edge opposite corner k joins corners k+1 and k+2
+        second = F[:, [2, 0, 1]].ravel()
+        keys = np.minimum(first, second) * n + np.maximum(first, second)
+        # each key with its position: sorted, the pairs give the stable argsort
+        ordered, order = sorted_pairs(keys, n * n, np.arange(keys.size), keys.size)
+        new = np.concatenate(([True], ordered[1:] != ordered[:-1]))
+        corner_edge = np.empty(keys.size, dtype=np.int64)
+        corner_edge[order] = np.cumsum(new) - 1
+        edges = ordered[new]
+        pattern = (edges // n, edges % n, corner_edge)
     if len(_EDGE_PATTERNS) > 64:
         _EDGE_PATTERNS.clear()
     try:
@@ -240,6 +259,11 @@ def cotangent_weights(vertices: np.ndarray, faces: np.ndarray, corner_edge: np.n
     """
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if _cotan_kernel(V.shape[0]):  # numba is loaded: one pass over the faces, the same bits
+        from .compiled import cotan as kernel
+
+        return kernel.cotangent_weights(np.ascontiguousarray(V), np.ascontiguousarray(F),
+                                        np.ascontiguousarray(corner_edge, dtype=np.int64), int(n_edges))
     corners = [np.take(V, F[:, k], axis=0) for k in range(3)]  # take: ~3x faster than V[idx] rows
     # the sides opposite corners 0, 1, 2, column by column (faster than (m, 3) broadcasting)
     side = [[corners[(k + 2) % 3][:, c] - corners[(k + 1) % 3][:, c] for c in range(3)] for k in range(3)]

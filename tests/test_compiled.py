@@ -171,6 +171,36 @@ def test_the_edge_kernel_of_mid_sized_meshes_equals_numpy(bunny, monkeypatch):
         assert np.array_equal(fast(points), plain(points), equal_nan=True)  # eq 11, bit for bit
 
 
+def test_the_compiled_cotangent_structures_equal_numpys(bunny, monkeypatch):
+    """The edge pattern and the cotangent weights compiled give numpy's arrays bit for bit (on the
+    Bunny and on a mesh with degenerate faces, an isolated vertex and a fan), so the cotan
+    operator's d_r is the same; below the kernel's size numpy runs even with numba loaded."""
+    from meshmark import compiled, geometry
+
+    for vertices, faces in _ring_mesh_cases(bunny):
+        n = vertices.shape[0]
+        monkeypatch.setenv("MESHMARK_COMPILED", "never")
+        plain_pattern = geometry.edge_pattern(faces.copy(), n)
+        plain_weights = geometry.cotangent_weights(vertices, faces, plain_pattern[2], plain_pattern[0].size)
+        plain = build_operator("cotan", vertices, faces.copy())
+        monkeypatch.setenv("MESHMARK_COMPILED", "always")
+        assert geometry._cotan_kernel(n)
+        pattern = geometry.edge_pattern(faces.copy(), n)
+        weights = geometry.cotangent_weights(vertices, faces, pattern[2], pattern[0].size)
+        fast = build_operator("cotan", vertices, faces.copy())
+        for a, b in zip(plain_pattern, pattern, strict=True):
+            assert np.array_equal(a, b) and a.dtype == b.dtype == np.int64
+        for a, b in zip(plain_weights, weights, strict=True):
+            assert np.array_equal(a, b, equal_nan=True) and a.dtype == b.dtype
+        points = vertices - vertices.mean(axis=0)
+        assert np.array_equal(fast(points), plain(points), equal_nan=True)
+        assert np.array_equal(fast.noise_gain, plain.noise_gain, equal_nan=True)
+    monkeypatch.setenv("MESHMARK_COMPILED", "auto")
+    assert compiled.preload()
+    assert geometry._cotan_kernel(geometry.COTAN_KERNEL_MIN_VERTICES)
+    assert not geometry._cotan_kernel(geometry.COTAN_KERNEL_MIN_VERTICES - 1)
+
+
 def test_the_compiled_prefix_sums_and_searches_equal_numpys(monkeypatch):
     import numba  # noqa: F401  (loaded)
 

@@ -5,8 +5,9 @@ same bit for bit; only the time differs (the exception, the Bezier fit's search 
 documented in :mod:`meshmark.compiled.bezier`).  Loading numba and a cached kernel costs about
 :data:`LOAD_SECONDS` per process, which one SPOA embedding repays only on large meshes, and
 which, once paid, makes the kernels faster from :data:`LOADED_MIN_VERTICES` vertices.  The
-kernels are in :mod:`.ring` (eq 11), :mod:`.bezier` (eq 12–14) and :mod:`.cut` (SPOA's cut
-passes); numba comes with the ``fast`` extra.
+kernels are in :mod:`.ring` (eq 11), :mod:`.bezier` (eq 12–14), :mod:`.cut` (SPOA's cut
+passes), :mod:`.tails` (the tail counts of eq 26) and :mod:`.cotan` (the cotangent operator's
+edges and weights); numba comes with the ``fast`` extra.
 
 The environment variable ``MESHMARK_COMPILED`` chooses:
 
