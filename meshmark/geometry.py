@@ -173,6 +173,13 @@ def _cotan_kernel(n_vertices: int) -> bool:
     return compiled.active(n_vertices, COTAN_KERNEL_MIN_VERTICES)
 
 
+def packed_bits(major_bound: int, minor_bound: int) -> int | None:
+    """The low bits that pairs ``(major, minor)`` below these bounds give ``minor`` when packed in
+    one signed 64-bit integer, or None where both do not fit."""
+    minor_bits = max(1, (int(minor_bound) - 1).bit_length())
+    return None if max(1, (int(major_bound) - 1).bit_length()) + minor_bits > 63 else minor_bits
+
+
 def sorted_pairs(major: np.ndarray, major_bound: int, minor: np.ndarray,
                  minor_bound: int) -> tuple[np.ndarray, np.ndarray]:
     """The pairs ``(major, minor)`` (non-negative integers below their bounds) in lexicographic
@@ -185,8 +192,8 @@ def sorted_pairs(major: np.ndarray, major_bound: int, minor: np.ndarray,
     (array([0, 2, 2]), array([5, 0, 1]))
     """
     major, minor = np.asarray(major, dtype=np.int64), np.asarray(minor, dtype=np.int64)
-    minor_bits = max(1, (int(minor_bound) - 1).bit_length())
-    if max(1, (int(major_bound) - 1).bit_length()) + minor_bits > 63:
+    minor_bits = packed_bits(major_bound, minor_bound)
+    if minor_bits is None:
         order = np.lexsort((minor, major))
         return major[order], minor[order]
     packed = (major << minor_bits) | minor
@@ -215,8 +222,8 @@ def edge_pattern(faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.
     if entry is not None and entry[0]() is faces:
         return entry[1]
     F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    bits = max(1, (3 * F.shape[0] - 1).bit_length())
-    if _cotan_kernel(n) and max(1, (n * n - 1).bit_length()) + bits <= 63:
+    bits = packed_bits(n * n, 3 * F.shape[0])
+    if bits is not None and _cotan_kernel(n):
         # numba is loaded: the keys packed and decoded compiled, numpy's sort between (the same arrays)
         from .compiled import cotan as kernel
 
