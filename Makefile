@@ -19,8 +19,9 @@ $(STAMP): pyproject.toml
 	@# compile the numba kernels (cut passes, membership, ring-1 neighbourhood, Bezier patch, tail
 	@# counts, cotangent edges and weights) once now: numba caches them
 	MESHMARK_COMPILED=always $(PY) -W ignore -c "import meshmark; m = meshmark.data.load('bunny-small'); meshmark.embed(m, key='compile-spoa-kernel', scheme='spoa'); s = meshmark.get_scheme('spoa', operator='bezier'); s.detect(s.embed(m, 'compile-bezier-kernel')[0], 'compile-bezier-kernel')"
-	@# and those that run only while numba is loaded, below the ring-1 kernel's size (a sweep's detection)
-	$(PY) -W ignore -c "import meshmark, meshmark.compiled as c; c.preload(); m = meshmark.data.load('bunny-small'); meshmark.detect(m, 'compile-detection-kernels'); meshmark.detect(m, 'compile-detection-kernels', scheme='spoa-robust')"
+	@# and those that run only while numba is loaded, below the ring-1 kernel's size (a sweep's detection
+	@# and its decimations, read off one run per marked mesh)
+	$(PY) -W ignore -c "import attacks, meshmark, meshmark.compiled as c; c.preload(); m = meshmark.data.load('bunny-small'); meshmark.detect(m, 'compile-detection-kernels'); meshmark.detect(m, 'compile-detection-kernels', scheme='spoa-robust'); attacks.apply_attack_levels(m, 'simplify', [0.1, 0.2], [0, 0])"
 	@# byte-compile the project now: with PYTHONDONTWRITEBYTECODE set, every command would compile it again
 	$(PY) -m compileall -q meshmark attacks experiments
 	@touch $(STAMP)

@@ -237,24 +237,13 @@ def register_attack(
         @functools.wraps(implementation)
         def attack(mesh: Mesh, level: Level = None, *, seed: int = 0, **kwargs: Any):
             info = _REGISTRY[name]
-            if not isinstance(mesh, Mesh):
-                raise InvalidMeshError(
-                    f"attack {name!r} needs a meshmark.mesh.Mesh, got {type(mesh).__name__}"
-                )
+            _check_mesh(name, mesh)
             seed = check_seed(seed, name)
             checked_level = info.check_level(level)
             all_params = info.check_params(kwargs)
             start = time.perf_counter()
-            vertices, faces, extra = implementation(mesh, checked_level, seed=seed, **all_params)
-            seconds = time.perf_counter() - start
-            order_kept = extra.pop("vertex_order_kept", info.keeps_vertex_order)
-            note = f"attack {name}:{level} (seed {seed})" if level is not None else (
-                f"attack {name} (seed {seed})"
-            )
-            out = Mesh(vertices, faces, mesh.name, mesh.notes + (note,))
-            facts = _common_facts(name, level, seed, all_params, mesh, out, order_kept, seconds)
-            facts.update(extra)
-            return out, facts
+            raw = implementation(mesh, checked_level, seed=seed, **all_params)
+            return _attacked(info, mesh, level, seed, all_params, raw, time.perf_counter() - start)
 
         info = AttackInfo(
             name=name,
@@ -274,6 +263,76 @@ def register_attack(
         return attack
 
     return decorate
+
+
+def _check_mesh(name: str, mesh: Any) -> None:
+    if not isinstance(mesh, Mesh):
+        raise InvalidMeshError(f"attack {name!r} needs a meshmark.mesh.Mesh, got {type(mesh).__name__}")
+
+
+def _attacked(info: AttackInfo, mesh: Mesh, level: Level, seed: int, params: dict[str, Any],
+              raw: RawResult, seconds: float) -> tuple[Mesh, Facts]:
+    """The public result of one attack: the attacked mesh and every fact."""
+    vertices, faces, extra = raw
+    order_kept = extra.pop("vertex_order_kept", info.keeps_vertex_order)
+    note = f"attack {info.name}:{level} (seed {seed})" if level is not None else (
+        f"attack {info.name} (seed {seed})"
+    )
+    out = Mesh(vertices, faces, mesh.name, mesh.notes + (note,))
+    facts = _common_facts(info.name, level, seed, params, mesh, out, order_kept, seconds)
+    facts.update(extra)
+    return out, facts
+
+
+#: attacks that run several levels of one mesh at once: name -> implementation
+_LEVELS: dict[str, Callable[..., list[RawResult]]] = {}
+
+
+def register_levels(name: str) -> Callable[[Callable[..., list[RawResult]]], Callable[..., list[RawResult]]]:
+    """Decorator registering a registered attack's implementation for several levels at once,
+    ``(mesh, levels, *, seed=0, **params) -> [RawResult, ...]``, which must give what the
+    single-level implementation gives at each level (:func:`apply_attack_levels` runs it)."""
+
+    def decorate(implementation: Callable[..., list[RawResult]]) -> Callable[..., list[RawResult]]:
+        if name not in _REGISTRY or name in _LEVELS:
+            raise ValueError(f"attack {name!r}: register the attack once, before its levels")
+        _LEVELS[name] = implementation
+        return implementation
+
+    return decorate
+
+
+def apply_attack_levels(
+    mesh: Mesh, name: str, levels: Sequence[Level], seeds: Sequence[int], **params: Any
+) -> list[tuple[Mesh, Facts]]:
+    """:func:`apply_attack` at each level with its seed, as a list; an attack that shares work
+    across levels (``simplify``: one decimation for all of them) does so, with the same results.
+    Each level's ``seconds`` is an equal share of the whole call's.
+
+    Examples
+    --------
+    >>> import attacks, trimesh
+    >>> sphere = trimesh.creation.icosphere(3)
+    >>> mesh = Mesh(sphere.vertices, sphere.faces)
+    >>> out = attacks.apply_attack_levels(mesh, "simplify", [0.2, 0.4], [0, 0])
+    >>> [round(facts["reached"], 2) for _, facts in out]
+    [0.2, 0.4]
+    """
+    if len(levels) != len(seeds):
+        raise ConfigError(f"attack {name!r}: {len(levels)} levels but {len(seeds)} seeds")
+    info = attack_info(name)
+    if name not in _LEVELS:
+        return [apply_attack(mesh, name, level, seed=seed, **params)
+                for level, seed in zip(levels, seeds, strict=True)]
+    _check_mesh(name, mesh)
+    seeds = [check_seed(seed, name) for seed in seeds]
+    checked = [info.check_level(level) for level in levels]
+    all_params = info.check_params(params)
+    start = time.perf_counter()
+    raws = _LEVELS[name](mesh, checked, seed=seeds[0] if seeds else 0, **all_params)
+    share = (time.perf_counter() - start) / max(1, len(levels))
+    return [_attacked(info, mesh, level, seed, all_params, raw, share)
+            for level, seed, raw in zip(levels, seeds, raws, strict=True)]
 
 
 def _common_facts(

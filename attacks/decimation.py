@@ -6,6 +6,11 @@ opposite senses).  The attack therefore searches the face target: it starts from
 input's faces-per-vertex ratio (≈ 2 on a closed mesh, by Euler's formula) and corrects
 it with secant steps on the vertex count reached until that count is within 0.1% of the
 target (at most 8 decimations; one or two suffice on the shipped meshes).
+
+fast-simplification's collapses come in an order that does not depend on its face target, so
+while numba is loaded :func:`simplify_levels` decimates a mesh once, to the deepest of the levels
+asked, and reads every shallower face target off that run (:mod:`attacks.compiled_decimation`):
+the same vertices and faces, bit for bit, as one call per target.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from meshmark import compiled
 from meshmark.errors import ConfigError, require
 from meshmark.mesh import Mesh
 from meshmark.params import param
@@ -25,6 +31,7 @@ from .base import (
     RawResult,
     drop_unreferenced,
     register_attack,
+    register_levels,
     require_faces,
 )
 
@@ -32,9 +39,28 @@ BACKENDS = ("fast-simplification", "pymeshlab")
 #: the search stops once the vertex count is this close to its target (share of n)
 SEARCH_TOLERANCE = 0.001
 MAX_DECIMATIONS = 8
+#: with numba loaded, meshes this large have their levels read off one decimation
+REPLAY_MIN_VERTICES = 2000
+#: the one decimation goes this share of faces below the deepest level's first face target, so
+#: that the search's next steps are read off it too
+REPLAY_MARGIN = 0.01
 
 # fast-simplification keeps state in its C++ module: serialise calls from threads.
 _FAST_SIMPLIFICATION_LOCK = threading.Lock()
+
+
+def _fast_simplification(vertices: np.ndarray, faces: np.ndarray, target_faces: int,
+                         options: dict[str, Any], collapses: bool = False):
+    fast_simplification = require("fast_simplification", "attack 'simplify'")
+    with _FAST_SIMPLIFICATION_LOCK:
+        return fast_simplification.simplify(
+            vertices,
+            faces.astype(np.int32),
+            target_count=target_faces,
+            agg=options["aggressiveness"],
+            preserve_border=options["preserve_boundary"],
+            return_collapses=collapses,
+        )
 
 
 def _decimate(
@@ -45,16 +71,7 @@ def _decimate(
     options: dict[str, Any],
 ) -> tuple[np.ndarray, np.ndarray]:
     if backend == "fast-simplification":
-        fast_simplification = require("fast_simplification", "attack 'simplify'")
-
-        with _FAST_SIMPLIFICATION_LOCK:
-            out_v, out_f = fast_simplification.simplify(
-                vertices,
-                faces.astype(np.int32),
-                target_count=target_faces,
-                agg=options["aggressiveness"],
-                preserve_border=options["preserve_boundary"],
-            )
+        out_v, out_f = _fast_simplification(vertices, faces, target_faces, options)
         out_v = np.asarray(out_v, dtype=np.float64)
         out_f = np.asarray(out_f, dtype=np.int64).reshape(-1, 3)
     else:
@@ -70,6 +87,65 @@ def _decimate(
             autoclean=True,
         )
     return drop_unreferenced(out_v, out_f)
+
+
+def _border_vertices(faces: np.ndarray, n: int) -> np.ndarray:
+    """fast-simplification's border flags: the ends of the edges that one face alone uses."""
+    first = faces.ravel()
+    second = faces[:, [1, 2, 0]].ravel()
+    kind = np.int32 if n * n < 2**31 else np.int64  # 32-bit keys sort faster
+    keys = (np.minimum(first, second).astype(kind) * kind(n) + np.maximum(first, second)).astype(kind)
+    keys.sort()
+    starts = np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1], [True])))
+    single = keys[starts[:-1][np.diff(starts) == 1]].astype(np.int64)
+    border = np.zeros(n, dtype=bool)
+    border[single // n] = True
+    border[single % n] = True
+    return border
+
+
+class _Replay:
+    """One fast-simplification run to ``target`` faces, read at any face target at or above it
+    (:mod:`attacks.compiled_decimation`).  ``exact`` is whether the replay of all its collapses
+    gave the run's own vertices and faces bit for bit; only then is it used."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, target: int, options: dict[str, Any]):
+        from . import compiled_decimation as kernels
+
+        self.kernels, self.target = kernels, target
+        self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        n = self.vertices.shape[0]
+        out_v, out_f, collapses = _fast_simplification(self.vertices, self.faces, target, options,
+                                                       collapses=True)
+        self.collapses = np.ascontiguousarray(np.asarray(collapses, dtype=np.int64).reshape(-1, 2))
+        border = _border_vertices(self.faces, n)
+        self.points = kernels.collapse_positions(self.vertices, self.faces, self.collapses, border)
+        self.parent, self.when = kernels.collapse_forest(self.collapses, n)
+        self.deaths = kernels.face_deaths(self.faces, self.parent, self.when, self.collapses.shape[0])
+        self.sorted_deaths = np.sort(self.deaths)
+        run = drop_unreferenced(np.asarray(out_v, dtype=np.float64),
+                                np.asarray(out_f, dtype=np.int64).reshape(-1, 3))
+        replayed = self.state(self.collapses.shape[0])
+        self.exact = all(a.shape == b.shape and np.array_equal(a, b)
+                         for a, b in zip(run, replayed, strict=True))
+
+    def collapses_for(self, target: int) -> int:
+        """How many collapses a run to ``target`` faces makes: it stops after the first that
+        leaves ``target`` faces or fewer."""
+        need = self.faces.shape[0] - target
+        if need <= 0:
+            return 0
+        return min(int(self.sorted_deaths[need - 1]) + 1, self.collapses.shape[0])
+
+    def state(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        # the kernel keeps only the vertices its faces use, as drop_unreferenced would
+        return self.kernels.state_after(self.vertices, self.faces, self.collapses, self.points,
+                                        self.deaths, self.parent, self.when, k)
+
+    def at(self, target: int) -> tuple[np.ndarray, np.ndarray]:
+        """What ``_decimate`` gives for ``target`` faces (``target >= self.target``)."""
+        return self.state(self.collapses_for(target))
 
 
 def _backend_options(
@@ -195,8 +271,25 @@ def simplify(
     options = _backend_options(
         backend, preserve_boundary, preserve_topology, optimal_placement, aggressiveness
     )
+    return _search(mesh, level, backend, tolerance,
+                   lambda target: _decimate(mesh.vertices, mesh.faces, target, backend, options))
+
+
+def _target_vertices(mesh: Mesh, level: float) -> int:
+    return int(round((1.0 - level) * mesh.n_vertices))
+
+
+def _first_face_target(mesh: Mesh, target_vertices: int) -> tuple[float, int]:
+    """The mesh's faces per used vertex and the first face target the search tries."""
+    faces_per_vertex = mesh.n_faces / int(mesh.referenced().sum())
+    return faces_per_vertex, int(np.clip(round(target_vertices * faces_per_vertex), 1, mesh.n_faces))
+
+
+def _search(mesh: Mesh, level: float, backend: str, tolerance: float, decimate) -> RawResult:
+    """The decimation whose vertex count is nearest ``level``'s, by secant steps on the face
+    target (see the module docstring); ``decimate(target_faces)`` decimates the mesh."""
     n_in, m_in = mesh.n_vertices, mesh.n_faces
-    target_vertices = int(round((1.0 - level) * n_in))
+    target_vertices = _target_vertices(mesh, level)
     base_facts = {"backend": backend, "target_vertices": target_vertices}
     if level == 0:
         return mesh.vertices.copy(), mesh.faces.copy(), {
@@ -210,15 +303,13 @@ def simplify(
             "vertex_order_kept": True,
         }
 
-    n_surface = int(mesh.referenced().sum())
-    faces_per_vertex = m_in / n_surface
+    faces_per_vertex, target_faces = _first_face_target(mesh, target_vertices)
     stop_within = max(1, int(SEARCH_TOLERANCE * n_in))
     tried: dict[int, int] = {}
     best: tuple[int, int, np.ndarray, np.ndarray] | None = None  # (|error|, target, V, F)
-    target_faces = int(np.clip(round(target_vertices * faces_per_vertex), 1, m_in))
     previous: tuple[int, int] | None = None
     for _ in range(MAX_DECIMATIONS):
-        out_v, out_f = _decimate(mesh.vertices, mesh.faces, target_faces, backend, options)
+        out_v, out_f = decimate(target_faces)
         reached_count = out_v.shape[0]
         tried[target_faces] = reached_count
         error = reached_count - target_vertices
@@ -260,3 +351,37 @@ def simplify(
         "face_share_removed": 1.0 - out_f.shape[0] / m_in,
         "n_decimations": len(tried),
     }
+
+
+@register_levels("simplify")
+def simplify_levels(
+    mesh: Mesh,
+    levels: list[float],
+    *,
+    seed: int = 0,
+    backend: str = "fast-simplification",
+    tolerance: float = 0.01,
+    preserve_boundary: bool = False,
+    preserve_topology: bool | None = None,
+    optimal_placement: bool | None = None,
+    aggressiveness: float | None = None,
+) -> list[RawResult]:
+    """:func:`simplify` at each of ``levels``, the same results; with fast-simplification and
+    numba loaded, from one decimation to the deepest level (see the module docstring)."""
+    require_faces("simplify", mesh)
+    options = _backend_options(
+        backend, preserve_boundary, preserve_topology, optimal_placement, aggressiveness
+    )
+
+    def direct(target: int) -> tuple[np.ndarray, np.ndarray]:
+        return _decimate(mesh.vertices, mesh.faces, target, backend, options)
+
+    decimate = direct
+    if (backend == "fast-simplification" and sum(level > 0 for level in levels) > 1
+            and compiled.active(mesh.n_vertices, REPLAY_MIN_VERTICES)):
+        _, deepest = _first_face_target(mesh, _target_vertices(mesh, max(levels)))
+        replay = _Replay(mesh.vertices, mesh.faces, max(1, int(deepest * (1.0 - REPLAY_MARGIN))), options)
+        if replay.exact:
+            def decimate(target: int) -> tuple[np.ndarray, np.ndarray]:
+                return replay.at(target) if target >= replay.target else direct(target)
+    return [_search(mesh, level, backend, tolerance, decimate) for level in levels]

@@ -88,6 +88,14 @@ def apply_attack(mesh: Mesh, name: str, level: Any, seed: int, params: dict) -> 
     return attacks.apply_attack(mesh, name, level, seed=seed, **params)
 
 
+def apply_attack_levels(mesh: Mesh, name: str, levels: Sequence[Any], seeds: Sequence[int],
+                        params: dict) -> list[tuple[Mesh, dict]]:
+    """Run a registered attack at each level with its seed (:func:`attacks.apply_attack_levels`)."""
+    import attacks
+
+    return attacks.apply_attack_levels(mesh, name, list(levels), list(seeds), **params)
+
+
 _FACT_COLUMNS = {
     "n_vertices": "n_vertices",
     "n_faces": "n_faces",
@@ -326,13 +334,15 @@ def run_correct_task(task: dict) -> list[dict]:
         }
         rows_per_mesh = 1 + len(paired)
         for attack in task["attacks"]:
-            for level_index, (level, label) in enumerate(
-                zip(attack["levels"], attack["level_labels"], strict=True)
+            name, labels = attack["name"], attack["level_labels"]
+            seeds = [derive_seed(seed, "marked", key, name, label) for label in labels]
+            start = time.perf_counter()
+            # every level of the marked mesh at once: a decimation is run once for all its levels
+            attacked_levels = apply_attack_levels(marked, name, attack["levels"], seeds, attack["params"])
+            t_attack = (time.perf_counter() - start) / max(1, len(seeds))
+            for level_index, (level, label, attack_seed, (attacked, facts)) in enumerate(
+                zip(attack["levels"], attack["level_labels"], seeds, attacked_levels, strict=True)
             ):
-                attack_seed = derive_seed(seed, "marked", key, attack["name"], label)
-                start = time.perf_counter()
-                attacked, facts = apply_attack(marked, attack["name"], level, attack_seed, attack["params"])
-                t_attack = time.perf_counter() - start
                 entries = [("correct", i, key, {})]
                 entries += [("wrong-marked", j, wrong_key(seed, j), {}) for j in paired]
                 facts_row = fact_columns(facts, attacked)

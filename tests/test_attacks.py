@@ -347,6 +347,78 @@ def test_simplify_level_zero_is_an_unchanged_copy_and_unreferenced_vertices_go()
         assert out.referenced().all() and not np.any(np.all(out.vertices == 9.0, axis=1))
 
 
+def _wavy_grid() -> Mesh:
+    x, y = np.meshgrid(np.linspace(0, 1, 40), np.linspace(0, 1, 25))
+    V = np.column_stack([x.ravel(), y.ravel(), 0.1 * (np.sin(6 * x) * np.cos(5 * y)).ravel()])
+    ids = np.arange(V.shape[0]).reshape(25, 40)
+    a, b, c, d = ids[:-1, :-1].ravel(), ids[:-1, 1:].ravel(), ids[1:, :-1].ravel(), ids[1:, 1:].ravel()
+    return Mesh(V, np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, d, c])]), "grid")
+
+
+def _marked_like(mesh: Mesh) -> Mesh:
+    """The mesh with every vertex moved a little, as a watermark moves it."""
+    rng = np.random.default_rng(5)
+    return Mesh(mesh.vertices * (1 + 1e-4 * rng.standard_normal((mesh.n_vertices, 1))), mesh.faces, mesh.name)
+
+
+@pytest.mark.parametrize("boundary", [False, True], ids=["collapse-boundary", "preserve-boundary"])
+@pytest.mark.parametrize("which", ["bunny", "open-grid"])
+def test_simplify_levels_give_each_levels_decimation_bit_for_bit(bunny_small, which, boundary, monkeypatch):
+    pytest.importorskip("numba")
+    from attacks import decimation
+
+    mesh = _marked_like(bunny_small if which == "bunny" else _wavy_grid())
+    levels, seeds = [0.0, 0.1, 0.3, 0.5, 0.7], [3, 1, 4, 1, 5]
+    monkeypatch.setenv("MESHMARK_COMPILED", "never")
+    one_by_one = [attacks.simplify(mesh, level, seed=seed, preserve_boundary=boundary)
+                  for level, seed in zip(levels, seeds, strict=True)]
+    calls = []
+    original = decimation._fast_simplification
+    monkeypatch.setattr(decimation, "_fast_simplification",
+                        lambda *a, **k: calls.append(k) or original(*a, **k))
+    monkeypatch.setenv("MESHMARK_COMPILED", "always")
+    at_once = attacks.apply_attack_levels(mesh, "simplify", levels, seeds, preserve_boundary=boundary)
+    tried = sum(facts["n_decimations"] for _, facts in one_by_one)
+    assert len(calls) < tried and calls[0].get("collapses")  # one run read at every level
+    for (expected, expected_facts), (out, facts) in zip(one_by_one, at_once, strict=True):
+        assert np.array_equal(out.vertices, expected.vertices) and np.array_equal(out.faces, expected.faces)
+        assert out.notes == expected.notes
+        assert facts.keys() == expected_facts.keys()
+        for name, value in expected_facts.items():
+            if name != "seconds":
+                assert facts[name] == value or (np.isnan(value) and np.isnan(facts[name])), name
+
+
+def test_a_replayed_decimation_equals_a_direct_call_at_every_face_target(bunny_small):
+    pytest.importorskip("numba")
+    from attacks.decimation import _decimate, _Replay
+
+    rng = np.random.default_rng(2)
+    for mesh in (_marked_like(bunny_small), _wavy_grid()):
+        for options in ({"aggressiveness": 7.0, "preserve_boundary": False},
+                        {"aggressiveness": 5.0, "preserve_boundary": True}):
+            replay = _Replay(mesh.vertices, mesh.faces, mesh.n_faces // 3, options)
+            assert replay.exact
+            targets = [mesh.n_faces, mesh.n_faces - 1, replay.target,
+                       *rng.integers(replay.target, mesh.n_faces, 6)]
+            for target in targets:
+                V, F = replay.at(int(target))
+                direct_V, direct_F = _decimate(mesh.vertices, mesh.faces, int(target),
+                                               "fast-simplification", options)
+                assert np.array_equal(V, direct_V) and np.array_equal(F, direct_F)
+
+
+def test_attack_levels_of_an_attack_without_a_shared_run_are_its_calls(bunny_small):
+    levels, seeds = [0.001, 0.003], [7, 8]
+    at_once = attacks.apply_attack_levels(bunny_small, "noise", levels, seeds)
+    for (out, _), level, seed in zip(at_once, levels, seeds, strict=True):
+        assert np.array_equal(out.vertices, attacks.noise(bunny_small, level, seed=seed)[0].vertices)
+    with pytest.raises(ConfigError, match="2 levels but 1 seeds"):
+        attacks.apply_attack_levels(bunny_small, "simplify", levels, [1])
+    with pytest.raises(ConfigError, match="level"):
+        attacks.apply_attack_levels(bunny_small, "simplify", [0.1, 2.0], [0, 0])
+
+
 # --------------------------------------------------------------------------- smooth
 
 
