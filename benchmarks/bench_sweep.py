@@ -1,10 +1,10 @@
 """`make bench-sweep`: a key sweep against the decimator's own time, and a sweep killed half-way.
 
-The decimations of a sweep's protocol are a floor that no sweep can go below.  This script
-times fast-simplification alone for those decimations (the same meshes, levels, number of
-decimations and worker processes: one call per decimation, on the mesh the protocol
-decimates), then runs the sweep itself into a temporary directory, and prints both times and
-their ratio.
+The decimations of a sweep's protocol are a floor.  This script times fast-simplification alone
+for those decimations (the same meshes, levels, number of decimations and worker processes: one
+call per decimation, on the mesh the protocol decimates), and again as the sweep runs them (one
+call per marked mesh, to its deepest level, the shallower ones read off its collapses), then runs
+the sweep itself into a temporary directory, and prints the times and their ratios.
 
 ``--kill-at F`` measures resumption instead: a run (by default the Bunny, 100 + 100 keys,
 0/10/20 % decimation, 2 workers) is timed uninterrupted, then started again in a new process and
@@ -46,37 +46,46 @@ detector: {n_reference: 64}
 """
 
 
-def _decimate(job: tuple[str, float, int]) -> float:
-    """One worker's share: ``count`` fast-simplification calls on a mesh at one level."""
+def _decimate(job: tuple[str, float, int, bool]) -> float:
+    """One worker's share: ``count`` fast-simplification calls on a mesh at one level (returning
+    the collapses if ``collapses``, as the sweep's one decimation of a marked mesh does)."""
     import fast_simplification
 
     import meshmark
 
-    path, level, count = job
+    path, level, count, collapses = job
     mesh = meshmark.load(path)
     faces = mesh.faces.astype(np.int32)
     target = int(round((1.0 - level) * mesh.n_vertices * mesh.n_faces / mesh.n_vertices))
     started = time.perf_counter()
     for _ in range(count):
-        fast_simplification.simplify(mesh.vertices, faces, target_count=target, agg=7.0)
+        fast_simplification.simplify(mesh.vertices, faces, target_count=target, agg=7.0,
+                                     return_collapses=collapses)
     return time.perf_counter() - started
 
 
-def decimator_floor(resolved, workers: int) -> tuple[float, int]:
-    """Wall time of fast-simplification alone for the protocol's decimations, and their number."""
+def _shares(path: str, level: float, count: int, workers: int, collapses: bool) -> list[tuple]:
+    share, extra = divmod(count, workers)
+    return [(path, level, share + (w < extra), collapses) for w in range(workers)]
+
+
+def decimator_floor(resolved, workers: int, shared: bool = False) -> tuple[float, int]:
+    """Wall time of fast-simplification alone for the protocol's decimations, and their number:
+    one call per decimation, or with ``shared`` one call per marked mesh, to its deepest level
+    (what ``attacks.simplify_levels`` runs; the original is still decimated once per level)."""
     keys = resolved.config.keys
     jobs = []
     for path in resolved.mesh_paths:
         for attack in resolved.attacks:
-            if attack.name != "simplify":
+            levels = [float(level) for level in attack.levels if float(level) != 0]
+            if attack.name != "simplify" or not levels:
                 continue
-            for level in attack.levels:
-                if float(level) == 0:
-                    continue
-                # each correct key's marked mesh, and the original once (a deterministic attack)
-                count = keys.correct * len(resolved.schemes) + len(resolved.schemes)
-                share, extra = divmod(count, workers)
-                jobs += [(path, float(level), share + (w < extra)) for w in range(workers)]
+            marked = keys.correct * len(resolved.schemes)  # each correct key's marked mesh
+            per_level = len(resolved.schemes) + (0 if shared else marked)
+            for level in levels:  # and the original once a level (a deterministic attack)
+                jobs += _shares(path, level, per_level, workers, False)
+            if shared:
+                jobs += _shares(path, max(levels), marked, workers, True)
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
         list(pool.map(_decimate, jobs))
@@ -92,6 +101,9 @@ def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> N
     workers = workers or resolved.config.executor.workers
     floor, count = decimator_floor(resolved, workers)
     print(f"decimator alone: {count} fast-simplification calls on {workers} workers, {floor:.1f} s wall")
+    shared, shared_count = decimator_floor(resolved, workers, shared=True)
+    print(f"decimator alone, one call per marked mesh to its deepest level (as the sweep decimates): "
+          f"{shared_count} calls, {shared:.1f} s wall")
     with tempfile.TemporaryDirectory() as out:
         summary = run(config, keys=keys, workers=workers, out_dir=out, progress=False, verbose=False)
     timing = summary["timing"]
@@ -103,6 +115,8 @@ def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> N
           f"detect {timing['detect']:.0f}, other {timing['other']:.0f}")
     print(f"ratio to the decimator alone: compute {timing['compute_wall'] / floor:.2f}x, "
           f"whole run {timing['wall'] / floor:.2f}x (target {target:.1f}x)")
+    print(f"ratio to its one call per marked mesh: compute {timing['compute_wall'] / shared:.2f}x, "
+          f"whole run {timing['wall'] / shared:.2f}x")
     # the machine's speed drifts between the two timings above; within the sweep, its own attacks
     # (the decimations and little else) stand for the decimator
     spent = sum(timing[part] for part in ("embed", "attack", "detect", "other"))
