@@ -117,8 +117,9 @@ def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> N
           f"whole run {timing['wall'] / floor:.2f}x (target {target:.1f}x)")
     print(f"ratio to its one call per marked mesh: compute {timing['compute_wall'] / shared:.2f}x, "
           f"whole run {timing['wall'] / shared:.2f}x")
-    # the machine's speed drifts between the two timings above; within the sweep, its own attacks
-    # (the decimations and little else) stand for the decimator
+    # the machine's speed drifts between the timings above; within the sweep, its own attacks
+    # stand for the decimator (the calls, and since one call serves all of a mesh's levels, the
+    # states read off it and the facts of every level)
     spent = sum(timing[part] for part in ("embed", "attack", "detect", "other"))
     print(f"within the sweep, all its worker-seconds over its attacks': {spent / timing['attack']:.2f}x")
 
