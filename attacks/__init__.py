@@ -3,8 +3,9 @@ remesh and file round trips, all behind one interface.
 
 Every attack is ``attack(mesh, level, *, seed=0, **params) -> (Mesh, facts)``; look one
 up by name with :func:`get_attack` or run it with :func:`apply_attack`; run several with
-:func:`apply_chain`.  Bad names, levels or parameters raise
-:class:`meshmark.errors.ConfigError` with a one-line message.
+:func:`apply_chain`, or one attack at several levels of one mesh with :func:`apply_attack_levels`
+(the same results; ``simplify`` then decimates once for all its levels).  Bad names, levels or
+parameters raise :class:`meshmark.errors.ConfigError` with a one-line message.
 
 Examples
 --------

@@ -362,12 +362,15 @@ def _marked_like(mesh: Mesh) -> Mesh:
 
 
 @pytest.mark.parametrize("boundary", [False, True], ids=["collapse-boundary", "preserve-boundary"])
-@pytest.mark.parametrize("which", ["bunny", "open-grid"])
+@pytest.mark.parametrize("which", ["bunny", "open-grid", "with-an-orphan"])
 def test_simplify_levels_give_each_levels_decimation_bit_for_bit(bunny_small, which, boundary, monkeypatch):
     pytest.importorskip("numba")
     from attacks import decimation
 
-    mesh = _marked_like(bunny_small if which == "bunny" else _wavy_grid())
+    mesh = _marked_like(bunny_small if which != "open-grid" else _wavy_grid())
+    if which == "with-an-orphan":  # a vertex no face uses: both ways drop it
+        mesh = Mesh(np.vstack([mesh.vertices[:7], [[9.0, 9.0, 9.0]], mesh.vertices[7:]]),
+                    np.where(mesh.faces >= 7, mesh.faces + 1, mesh.faces), mesh.name)
     levels, seeds = [0.0, 0.1, 0.3, 0.5, 0.7], [3, 1, 4, 1, 5]
     monkeypatch.setenv("MESHMARK_COMPILED", "never")
     one_by_one = [attacks.simplify(mesh, level, seed=seed, preserve_boundary=boundary)
