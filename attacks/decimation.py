@@ -354,24 +354,15 @@ def _search(mesh: Mesh, level: float, backend: str, tolerance: float, decimate) 
 
 
 @register_levels("simplify")
-def simplify_levels(
-    mesh: Mesh,
-    levels: list[float],
-    *,
-    seed: int = 0,
-    backend: str = "fast-simplification",
-    tolerance: float = 0.01,
-    preserve_boundary: bool = False,
-    preserve_topology: bool | None = None,
-    optimal_placement: bool | None = None,
-    aggressiveness: float | None = None,
-) -> list[RawResult]:
+def simplify_levels(mesh: Mesh, levels: list[float], *, seed: int = 0, **params: Any) -> list[RawResult]:
     """:func:`simplify` at each of ``levels``, the same results; with fast-simplification and
-    numba loaded, from one decimation to the deepest level (see the module docstring)."""
+    numba loaded, from one decimation to the deepest level (see the module docstring).
+    ``params``: every parameter of :func:`simplify`, checked (``apply_attack_levels`` fills in
+    the defaults)."""
     require_faces("simplify", mesh)
-    options = _backend_options(
-        backend, preserve_boundary, preserve_topology, optimal_placement, aggressiveness
-    )
+    backend, tolerance = params["backend"], params["tolerance"]
+    options = _backend_options(backend, params["preserve_boundary"], params["preserve_topology"],
+                               params["optimal_placement"], params["aggressiveness"])
 
     def direct(target: int) -> tuple[np.ndarray, np.ndarray]:
         return _decimate(mesh.vertices, mesh.faces, target, backend, options)
