@@ -42,6 +42,12 @@ FORMATS = ("pdf", "png")  # written by default
 KNOWN_FORMATS = ("pdf", "png", "svg")
 PNG_DPI = 300
 PANEL_SIZE = (3.5, 3.0)  # inches: one IEEE column
+#: a one-panel ROC keeps its legend inside up to this many curves with labels this long; beyond,
+#: the legend goes below the panel in a figure sized to it (inches per entry and per character
+#: at the legend's 7 pt, and the characters the EERs add to a label)
+LEGEND_INSIDE_CURVES, LEGEND_INSIDE_CHARS = 6, 20
+LEGEND_ENTRY_INCHES, LEGEND_CHAR_INCHES, LEGEND_EER_CHARS = 0.14, 0.052, 34
+LEGEND_STYLE = {"title": "EER empirical / Gaussian", "title_fontsize": 7, "frameon": True}
 SCORES = {"ratio": ("raw_score", "$D_w$ (oriented)"), "z": ("zscore", "calibrated $z$-score")}
 STYLE = {
     "pdf.fonttype": 42,  # TrueType in PDF and PS: Type 3 fonts are refused by IEEE
@@ -127,8 +133,10 @@ def _power_of_ten(value: float, _position: int) -> str:
     return "$1$" if value >= 1 else f"$10^{{{round(np.log10(value)):d}}}$"
 
 
-def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]) -> bool:
-    """One ROC panel; returns whether any curve was drawn."""
+def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str],
+               legend: bool = True) -> list:
+    """One ROC panel; returns its legend's handles (none if no curve was drawn), which it puts in
+    the panel unless ``legend`` is False."""
     from matplotlib.lines import Line2D
     from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
@@ -174,15 +182,29 @@ def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]
     ax.set_ylabel("$P_{fr}$ (false rejection)")
     ax.set_title(title)
     ax.grid(True, which="major", alpha=0.3)
-    if drawn:
-        handles, _ = ax.get_legend_handles_labels()
-        handles.append(Line2D([], [], color="0.3", lw=0.9, ls="--", label="Gaussian fit (eq 33)"))
-        if separated_any:
-            handles.append(Line2D([], [], color="0.3", marker="o", mfc="none", ls="",
-                                  label="separated: $P_{fa} < 1/n_0$, $P_{fr} < 1/n_1$"))
-        ax.legend(handles=handles, loc="lower left", title="EER empirical / Gaussian",
-                  title_fontsize=7, frameon=True, framealpha=0.85)
-    return drawn
+    if not drawn:
+        return []
+    handles, _ = ax.get_legend_handles_labels()
+    handles.append(Line2D([], [], color="0.3", lw=0.9, ls="--", label="Gaussian fit (eq 33)"))
+    if separated_any:
+        handles.append(Line2D([], [], color="0.3", marker="o", mfc="none", ls="",
+                              label="separated: $P_{fa} < 1/n_0$, $P_{fr} < 1/n_1$"))
+    if legend:
+        ax.legend(handles=handles, **LEGEND_STYLE, loc="lower left", framealpha=0.85)
+    return handles
+
+
+def _legend_below(labels: list[str]) -> tuple[bool, tuple[float, float]]:
+    """Whether a one-panel ROC's legend goes below the panel, and the figure's size: below when
+    its curves are many or their labels long, where inside it would cover the panel or push
+    the panel out of the figure."""
+    size = (PANEL_SIZE[0], PANEL_SIZE[1] + 0.4)
+    longest = max((len(label) for label in labels), default=0)
+    if len(labels) <= LEGEND_INSIDE_CURVES and longest <= LEGEND_INSIDE_CHARS:
+        return False, size
+    entries = len(labels) + 3  # the curves, the fit, the separated bound and the title
+    width = max(size[0], LEGEND_CHAR_INCHES * (longest + LEGEND_EER_CHARS) + 0.6)
+    return True, (width, size[1] + LEGEND_ENTRY_INCHES * entries)
 
 
 def _score_what(name: str, block: pd.DataFrame) -> tuple[str, str]:
@@ -213,10 +235,13 @@ def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMA
                 continue
             stem = f"roc-{_slug(mesh)}-{_slug(attack)}-{kind}"
             title = f"{mesh}, {attack}: {{}}\n$H_0$ = {kind}"
+            below, size = _legend_below(labels)
             for name in scores:
                 column, what = _score_what(name, block)
-                fig, ax = plt.subplots(figsize=(PANEL_SIZE[0], PANEL_SIZE[1] + 0.4))
-                _roc_panel(ax, grouped, kind, column, title.format(what), labels)
+                fig, ax = plt.subplots(figsize=size)
+                handles = _roc_panel(ax, grouped, kind, column, title.format(what), labels, legend=not below)
+                if below and handles:
+                    fig.legend(handles=handles, **LEGEND_STYLE, loc="outside lower center")
                 paths += _save(fig, out_dir / f"{stem}-{name}", formats)
                 plt.close(fig)
             if composite and len(scores) > 1:

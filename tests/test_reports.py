@@ -159,6 +159,42 @@ def test_a_fully_separated_level_is_marked_on_the_roc():
     plt.close(fig)
 
 
+def _roc_trials(settings: list[str], levels: list[str], gap: float) -> pd.DataFrame:
+    rng = np.random.default_rng(3)
+    rows = [{"mesh": "foot", "attack": "similarity", "setting": setting, "setting_index": i, "level": level,
+             "level_index": j, "key_kind": kind, "raw_score": value, "zscore": np.nan}
+            for i, setting in enumerate(settings) for j, level in enumerate(levels)
+            for kind, values in (("correct", rng.normal(gap + i, 1, 100)),
+                                 ("wrong-original", rng.normal(0, 1, 100)))
+            for value in values]
+    return pd.DataFrame(rows)
+
+
+def test_a_crowded_roc_puts_its_legend_below_the_panel_and_keeps_the_panel(tmp_path, monkeypatch):
+    import warnings
+
+    # eight separated curves with long labels, as `make compare`'s similarity panels have them
+    crowded = _roc_trials(["spoa", "spoa-robust", "cho-1 alpha=0.05", "cho-2 alpha=0.3"], ["0.5", "2.0"],
+                          gap=20)
+    plain = _roc_trials(["spoa"], ["0.1", "0.2", "0.3"], gap=2)
+    assert plots._legend_below(["cho-2 alpha=0.3, similarity 0.5"] * 8)[0]
+    assert not plots._legend_below(["simplify 0.1"] * 6)[0]  # Table 2's figures keep it inside
+    below, (_, height) = plots._legend_below(["x"] * 20)
+    assert below and height > plots.PANEL_SIZE[1] + 20 * plots.LEGEND_ENTRY_INCHES
+
+    def draw(trials):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # matplotlib's "axes sizes collapsed to zero" among them
+            with plots._style():
+                return plots.draw_roc(trials, tmp_path, ("png", "pdf"), False, False)  # PNG, then PDF
+
+    assert len(draw(crowded)) == 2 and len(draw(plain)) == 2
+    monkeypatch.setattr(plots, "LEGEND_INSIDE_CURVES", 100)  # the crowded legend kept inside
+    monkeypatch.setattr(plots, "LEGEND_INSIDE_CHARS", 1000)
+    with pytest.raises(UserWarning, match="collapsed"):
+        draw(crowded)
+
+
 def test_eer_values_below_the_floor_are_drawn_as_bounds():
     plt = plots._pyplot()
     table = pd.DataFrame({"mesh": "m", "setting": ["a", "b"] * 2, "attack": "x",
