@@ -121,7 +121,8 @@ def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> N
     # stand for the decimator (the calls, and since one call serves all of a mesh's levels, the
     # states read off it and the facts of every level)
     spent = sum(timing[part] for part in ("embed", "attack", "detect", "other"))
-    print(f"within the sweep, all its worker-seconds over its attacks': {spent / timing['attack']:.2f}x")
+    print(f"within the sweep, all its worker-seconds over its attacks' (the decimator's calls and the "
+          f"levels read off them): {spent / timing['attack']:.2f}x")
 
 
 def _run_command(config: Path, out: Path) -> list[str]:
