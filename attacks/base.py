@@ -290,7 +290,7 @@ _LEVELS: dict[str, Callable[..., list[RawResult]]] = {}
 
 def register_levels(name: str) -> Callable[[Callable[..., list[RawResult]]], Callable[..., list[RawResult]]]:
     """Decorator registering a registered attack's implementation for several levels at once,
-    ``(mesh, levels, *, seed=0, **params) -> [RawResult, ...]``, which must give what the
+    ``(mesh, levels, *, seeds, **params) -> [RawResult, ...]``, which must give what the
     single-level implementation gives at each level (:func:`apply_attack_levels` runs it)."""
 
     def decorate(implementation: Callable[..., list[RawResult]]) -> Callable[..., list[RawResult]]:
@@ -329,7 +329,7 @@ def apply_attack_levels(
     checked = [info.check_level(level) for level in levels]
     all_params = info.check_params(params)
     start = time.perf_counter()
-    raws = _LEVELS[name](mesh, checked, seed=seeds[0] if seeds else 0, **all_params)
+    raws = _LEVELS[name](mesh, checked, seeds=seeds, **all_params)
     share = (time.perf_counter() - start) / max(1, len(levels))
     return [_attacked(info, mesh, level, seed, all_params, raw, share)
             for level, seed, raw in zip(levels, seeds, raws, strict=True)]

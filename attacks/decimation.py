@@ -22,6 +22,7 @@ import numpy as np
 
 from meshmark import compiled
 from meshmark.errors import ConfigError, require
+from meshmark.geometry import boundary_vertices
 from meshmark.mesh import Mesh
 from meshmark.params import param
 
@@ -89,21 +90,6 @@ def _decimate(
     return drop_unreferenced(out_v, out_f)
 
 
-def _border_vertices(faces: np.ndarray, n: int) -> np.ndarray:
-    """fast-simplification's border flags: the ends of the edges that one face alone uses."""
-    first = faces.ravel()
-    second = faces[:, [1, 2, 0]].ravel()
-    kind = np.int32 if n * n < 2**31 else np.int64  # 32-bit keys sort faster
-    keys = (np.minimum(first, second).astype(kind) * kind(n) + np.maximum(first, second)).astype(kind)
-    keys.sort()
-    starts = np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1], [True])))
-    single = keys[starts[:-1][np.diff(starts) == 1]].astype(np.int64)
-    border = np.zeros(n, dtype=bool)
-    border[single // n] = True
-    border[single % n] = True
-    return border
-
-
 class _Replay:
     """One fast-simplification run to ``target`` faces, read at any face target at or above it
     (:mod:`attacks.compiled_decimation`).  ``exact`` is whether the replay of all its collapses
@@ -119,7 +105,7 @@ class _Replay:
         out_v, out_f, collapses = _fast_simplification(self.vertices, self.faces, target, options,
                                                        collapses=True)
         self.collapses = np.ascontiguousarray(np.asarray(collapses, dtype=np.int64).reshape(-1, 2))
-        border = _border_vertices(self.faces, n)
+        border = boundary_vertices(self.faces, n)  # the library's border flags
         self.points = kernels.collapse_positions(self.vertices, self.faces, self.collapses, border)
         self.parent, self.when = kernels.collapse_forest(self.collapses, n)
         self.deaths = kernels.face_deaths(self.faces, self.parent, self.when, self.collapses.shape[0])
@@ -354,11 +340,11 @@ def _search(mesh: Mesh, level: float, backend: str, tolerance: float, decimate) 
 
 
 @register_levels("simplify")
-def simplify_levels(mesh: Mesh, levels: list[float], *, seed: int = 0, **params: Any) -> list[RawResult]:
+def simplify_levels(mesh: Mesh, levels: list[float], *, seeds: list[int], **params: Any) -> list[RawResult]:
     """:func:`simplify` at each of ``levels``, the same results; with fast-simplification and
     numba loaded, from one decimation to the deepest level (see the module docstring).
-    ``params``: every parameter of :func:`simplify`, checked (``apply_attack_levels`` fills in
-    the defaults)."""
+    ``seeds`` are unused (the decimation is deterministic); ``params``: every parameter of
+    :func:`simplify`, checked (``apply_attack_levels`` fills in the defaults)."""
     require_faces("simplify", mesh)
     backend, tolerance = params["backend"], params["tolerance"]
     options = _backend_options(backend, params["preserve_boundary"], params["preserve_topology"],

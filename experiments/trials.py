@@ -341,7 +341,7 @@ def run_correct_task(task: dict) -> list[dict]:
             attacked_levels = apply_attack_levels(marked, name, attack["levels"], seeds, attack["params"])
             t_attack = (time.perf_counter() - start) / max(1, len(seeds))
             for level_index, (level, label, attack_seed, (attacked, facts)) in enumerate(
-                zip(attack["levels"], attack["level_labels"], seeds, attacked_levels, strict=True)
+                zip(attack["levels"], labels, seeds, attacked_levels, strict=True)
             ):
                 entries = [("correct", i, key, {})]
                 entries += [("wrong-marked", j, wrong_key(seed, j), {}) for j in paired]

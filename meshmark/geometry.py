@@ -50,6 +50,18 @@ def unique_edges(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.nda
     return u.astype(np.int64), v.astype(np.int64)
 
 
+def _sorted_edge_sides(faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The key ``min·n + max`` of every face side, sorted, and where each run of equal keys (one
+    undirected edge) starts, with ``len(keys)`` appended."""
+    kind = np.int32 if n * n < 2**31 else np.int64  # 32-bit keys sort ~1.5x faster
+    F = np.asarray(faces, dtype=kind).reshape(-1, 3)
+    first = F.ravel()
+    second = F[:, [1, 2, 0]].ravel()
+    keys = np.minimum(first, second) * kind(n) + np.maximum(first, second)  # one key per edge side
+    keys.sort()  # sort + run lengths: np.unique(axis=0) is ~20x slower
+    return keys, np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1], [True])))
+
+
 def edge_face_counts(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     """How many faces share each undirected edge (1: a boundary edge, 2: a manifold edge, more:
     a non-manifold one), one count per edge, in the order of :func:`unique_edges`.
@@ -60,17 +72,29 @@ def edge_face_counts(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     >>> edge_face_counts(np.array([[0, 1, 2], [2, 1, 3]]), 4).tolist()  # edge (1, 2) is shared
     [1, 1, 2, 1, 1]
     """
-    n = int(n_vertices)
-    kind = np.int32 if n * n < 2**31 else np.int64
-    F = np.asarray(faces, dtype=kind).reshape(-1, 3)
-    if F.size == 0:
+    if np.asarray(faces).size == 0:
         return np.zeros(0, dtype=np.int64)
-    first = F.ravel()
-    second = F[:, [1, 2, 0]].ravel()
-    keys = np.minimum(first, second) * kind(n) + np.maximum(first, second)  # one key per edge side
-    keys.sort()  # sort + run lengths: np.unique(axis=0) is ~20x slower
-    starts = np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1], [True])))
-    return np.diff(starts)
+    return np.diff(_sorted_edge_sides(faces, int(n_vertices))[1])
+
+
+def boundary_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Per vertex, whether it ends an edge that one face alone uses (a boundary edge).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> boundary_vertices(np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 4]]), 6).tolist()
+    [False, True, True, True, True, False]
+    """
+    n = int(n_vertices)
+    border = np.zeros(n, dtype=bool)
+    if np.asarray(faces).size == 0:
+        return border
+    keys, starts = _sorted_edge_sides(faces, n)
+    single = keys[starts[:-1][np.diff(starts) == 1]].astype(np.int64)
+    border[single // n] = True
+    border[single % n] = True
+    return border
 
 
 def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
