@@ -376,6 +376,13 @@ def test_bezier_values_without_weights_are_the_linearisations(small, mode, proje
     lin = H.linearised(P)
     assert np.array_equal(fitted, H.last_fitted) and H.last_fallbacks < V.shape[0] // 20
     np.testing.assert_allclose(values, lin.with_radii(None, np.linalg.norm(P, axis=1)), rtol=1e-12, atol=0)
+    # the same values and, from the same fit, the same weights, bit for bit
+    kept_values, later = H.values_then_linearised(P)
+    np.testing.assert_array_equal(kept_values, values)
+    kept = later()
+    assert np.array_equal(fitted, H.last_fitted)
+    for part in ("indptr", "indices", "data"):
+        np.testing.assert_array_equal(getattr(kept.W, part), getattr(lin.W, part))
 
 
 @pytest.mark.parametrize("projection", bz.BEZIER_PROJECTIONS)
@@ -410,21 +417,41 @@ def test_spoa_with_bezier_reads_the_marked_mesh_as_detection_does(small_bunny):
     assert detected == pytest.approx(report.ratio, abs=2e-3)
 
 
-def test_spoa_with_bezier_finds_weights_only_for_rounds_that_move_vertices(small_bunny, monkeypatch):
-    """Each round reads H at its moved vertices; the weights there are found only when another
-    round follows (the last round's check needs only H)."""
-    calls = {"linearised": 0, "values": 0}
-    for name, key in (("linearised", "linearised"), ("linearised_values", "values")):
-        original = getattr(bz.BezierOperator, name)
+@pytest.mark.parametrize("mode", ["never", "always"])
+def test_spoa_with_bezier_fits_the_patches_once_per_round(small_bunny, mode, monkeypatch):
+    """Each round reads H at its moved vertices; the weights found in the same fit serve the next
+    round, so the patches are fitted once on the original and once per round, and the marked mesh
+    is, bit for bit, the one that fitting the weights again would give."""
+    if mode == "always":
+        pytest.importorskip("numba")
+        import meshmark.compiled.bezier as kernels
+    monkeypatch.setenv("MESHMARK_COMPILED", mode)
+    with monkeypatch.context() as patched:  # the weights fitted again for each further round
+        patched.setattr(bz.BezierOperator, "values_then_linearised",
+                        lambda self, P: (self.linearised_values(P), lambda: self.linearised(P)))
+        reference, _ = get_scheme("spoa", operator="bezier").embed(small_bunny, "a")
+    calls = {"linearised": 0, "rounds": 0, "fits": 0}
 
-        def spy(self, points, original=original, key=key):
+    def counting(owner, name, key):
+        original = getattr(owner, name)
+
+        def spy(*args, **kwargs):
             calls[key] += 1
-            return original(self, points)
+            return original(*args, **kwargs)
 
-        monkeypatch.setattr(bz.BezierOperator, name, spy)
+        monkeypatch.setattr(owner, name, spy)
+
+    counting(bz.BezierOperator, "linearised", "linearised")
+    counting(bz.BezierOperator, "values_then_linearised", "rounds")
+    if mode == "always":
+        counting(kernels, "patch_csr", "fits")
+    else:
+        counting(bz.BezierOperator, "_patches", "fits")
     marked, report = get_scheme("spoa", operator="bezier").embed(small_bunny, "a")
-    assert report.converged and calls["values"] >= 2, calls  # two rounds at least
-    assert calls["linearised"] == calls["values"]  # the original's weights, then one per further round
+    assert report.converged and calls["rounds"] >= 2, calls  # two rounds at least
+    assert calls["linearised"] == 1  # the original's weights
+    assert calls["fits"] == 1 + calls["rounds"], calls
+    np.testing.assert_array_equal(marked.vertices, reference.vertices)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

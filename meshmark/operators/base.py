@@ -182,6 +182,16 @@ class NeighbourhoodOperator(ABC):
         weights cost more than its values (``bezier``) skips the weights."""
         return self.linearised(points)(points)
 
+    def values_then_linearised(
+        self, points: np.ndarray
+    ) -> tuple[np.ndarray, Callable[[], NeighbourhoodOperator]]:
+        """:meth:`linearised_values` at ``points``, and a function that returns
+        :meth:`linearised` at the same ``points`` (the same operator, bit for bit) without fitting
+        again: for an embedding that reads ``H`` after a round and needs the weights only if
+        another round follows."""
+        fixed = self.linearised(points)
+        return fixed(points), lambda: fixed
+
     def update(self, H: np.ndarray, points: np.ndarray, moved: np.ndarray, delta_r: np.ndarray) -> np.ndarray:
         """``H`` after the radii of ``moved`` changed by ``delta_r``, and the vertices it changed
         (possibly repeated).

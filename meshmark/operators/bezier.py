@@ -9,6 +9,7 @@ paper is read, and why the default departs from the literal reading, is in ``doc
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -279,7 +280,12 @@ class BezierOperator(NeighbourhoodOperator):
         points = np.asarray(points, dtype=np.float64)
         if self._kernel:
             return self._linearised_compiled(points)
-        rows, _, (row_of, neighbour, data) = self._patches(points)
+        rows, _, entries = self._patches(points)
+        return self._linearised_from(points, rows, entries)
+
+    def _linearised_from(self, points: np.ndarray, rows: np.ndarray, entries: tuple) -> NeighbourhoodOperator:
+        """:meth:`linearised` from the numpy patches' rows and ``(row, neighbour, coefficient)``."""
+        row_of, neighbour, data = entries
         n = points.shape[0]
         fitted = self._record_fitted(rows, n)
         falls = np.flatnonzero(self.valid & ~fitted)
@@ -311,15 +317,46 @@ class BezierOperator(NeighbourhoodOperator):
         self._record_fitted(rows, H.shape[0])
         return H
 
+    def values_then_linearised(
+        self, points: np.ndarray
+    ) -> tuple[np.ndarray, Callable[[], NeighbourhoodOperator]]:
+        """:meth:`linearised_values` at ``points`` and a function returning :meth:`linearised`
+        there from the same fit: the weights are kept (a few percent more than the values alone),
+        so that a second round of an embedding does not fit the patches again."""
+        points = np.asarray(points, dtype=np.float64)
+        H = self._fallback(points)
+        if self._kernel:
+            from ..compiled.bezier import patch_csr
+
+            rows_all = self._candidates()
+            S = self.support
+            h, ok, weights, heights = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge,
+                                                self.central)
+            H[rows_all[ok]] = h[ok]
+            self._record_fitted(rows_all[ok], H.shape[0])
+            return H, lambda: self._assembled(points, rows_all, ok, weights, heights)
+        rows, h, entries = self._patches(points)
+        H[rows] = h
+        self._record_fitted(rows, H.shape[0])
+        return H, lambda: self._linearised_from(points, rows, entries)
+
     def _linearised_compiled(self, points: np.ndarray) -> NeighbourhoodOperator:
         """:meth:`linearised` with the compiled patch, ``W`` assembled as CSR by a kernel (the
         same matrix, entry for entry, without the COO round trip and the ring-1 transposes)."""
-        from ..compiled.bezier import linearised_csr, patch_csr
+        from ..compiled.bezier import patch_csr
 
         rows_all = self._candidates()
         S = self.support
         _, ok, weights, heights = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge,
                                             self.central)
+        return self._assembled(points, rows_all, ok, weights, heights)
+
+    def _assembled(self, points: np.ndarray, rows_all: np.ndarray, ok: np.ndarray, weights: np.ndarray,
+                   heights: np.ndarray) -> NeighbourhoodOperator:
+        """``W`` of :meth:`linearised` from the compiled patches of ``rows_all``."""
+        from ..compiled.bezier import linearised_csr
+
+        S = self.support
         n = points.shape[0]
         fitted = self._record_fitted(rows_all[ok], n)
         ring1 = self._fallback.support

@@ -197,11 +197,12 @@ class SPOA(Scheme):
     #: relinearisation does, ``meshmark operators --linearisation``)
     relinearise = True
 
-    def _exact_after_round(self, mesh: Mesh, V: np.ndarray, frame) -> np.ndarray | None:
+    def _exact_after_round(self, mesh: Mesh, V: np.ndarray, frame) -> tuple[np.ndarray, Any] | None:
         """``H`` at the vertices ``V`` (relative to ``frame``) as the operator's weights found anew
-        there would give it, for an operator that is not linear in ``r`` (None: keep ``op``)."""
+        there would give it, for an operator that is not linear in ``r``, and a function returning
+        the operator with those weights, for another round (None: keep ``op``)."""
         base = self._operator(mesh)
-        return base.linearised_values(V - frame.centre) if base.linearises and self.relinearise else None
+        return base.values_then_linearised(V - frame.centre) if base.linearises and self.relinearise else None
 
     def _embedding_operator(self, mesh: Mesh, frame):
         """The operator embedding uses: linear in ``r``, its weights found on ``mesh`` (eq 14's
@@ -347,7 +348,9 @@ class SPOA(Scheme):
         passes = 0
         # Outer rounds: the frame and the interval membership of the mesh being marked.
         # Inner passes: G1/G2 re-applied with H and σ recomputed, membership frozen.
-        exact = None  # after a round with eq 14's weights: H at the moved vertices, weights not yet found
+        # after a round with eq 14's weights: H at the moved vertices, and the weights there for
+        # the next round's operator
+        exact = None
         while passes < p["max_iterations"]:
             r, theta, H, valid, member = self._members(V, frame, op, starts, w, exact)
             idx = np.flatnonzero(member >= 0)
@@ -365,8 +368,8 @@ class SPOA(Scheme):
                 history.append(0)
                 converged = True
                 break
-            if exact is not None:  # another round: it needs the weights at V
-                op, exact = self._operator(mesh).linearised(V - frame.centre), None
+            if exact is not None:  # another round: it needs the weights at V, found with exact's H
+                op, exact = exact[1](), None
             label = j.astype(np.int16) if starts.size < np.iinfo(np.int16).max else j
             order = np.argsort(label, kind="stable")  # 16-bit ints: numpy's radix sort
             idx, j, wj, d, value = idx[order], j[order], wj[order], d[order], value[order]
@@ -409,12 +412,12 @@ class SPOA(Scheme):
         return marked, report
 
     def _members(self, V: np.ndarray, frame, op, starts: np.ndarray, w: np.ndarray,
-                 exact: np.ndarray | None = None):
-        """``r``, θ, ``H`` (``exact`` if given, else ``op``'s), the valid vertices and each vertex's
+                 exact: tuple[np.ndarray, Any] | None = None):
+        """``r``, θ, ``H`` (``exact[0]`` if given, else ``op``'s), the valid vertices and each vertex's
         labelled interval (−1: none) of a mesh being marked, in ``frame``."""
         r, theta = frame.polar(V)
         if exact is not None:
-            H = exact.copy()
+            H = exact[0].copy()
         else:
             H = op.with_radii(V - frame.centre if op.uses_points else None, r)
         member = self._membership(theta, r - H, op.valid, starts, w)  # eq 16 inside
