@@ -363,9 +363,10 @@ def test_linearised_bezier_reproduces_h_and_stays_close_for_small_moves(small, f
 
 @pytest.mark.parametrize("projection", bz.BEZIER_PROJECTIONS)
 @pytest.mark.parametrize("mode", ["never", "always"])
-def test_bezier_values_without_weights_are_the_linearisations(small, mode, projection, monkeypatch):
-    """The embedding reads H at the moved vertices without the weights; it is what the weights found
-    there give (to rounding), and the vertices that fall back are the same."""
+def test_bezier_values_of_a_round_are_the_linearisations(small, mode, projection, monkeypatch):
+    """The embedding reads H at the moved vertices from the patches; it is what the weights found
+    there give (to rounding), the vertices that fall back are the same, and the weights kept from
+    that fit are the ones that fitting again finds."""
     if mode == "always":
         pytest.importorskip("numba")
     monkeypatch.setenv("MESHMARK_COMPILED", mode)
@@ -376,9 +377,8 @@ def test_bezier_values_without_weights_are_the_linearisations(small, mode, proje
     lin = H.linearised(P)
     assert np.array_equal(fitted, H.last_fitted) and H.last_fallbacks < V.shape[0] // 20
     np.testing.assert_allclose(values, lin.with_radii(None, np.linalg.norm(P, axis=1)), rtol=1e-12, atol=0)
-    # the same values and, from the same fit, the same weights, bit for bit
-    kept_values, later = H.values_then_linearised(P)
-    np.testing.assert_array_equal(kept_values, values)
+    # from the same fit, the weights that finding them anew gives, bit for bit
+    _, later = H.values_then_linearised(P)
     kept = later()
     assert np.array_equal(fitted, H.last_fitted)
     for part in ("indptr", "indices", "data"):
@@ -426,9 +426,10 @@ def test_spoa_with_bezier_fits_the_patches_once_per_round(small_bunny, mode, mon
         pytest.importorskip("numba")
         import meshmark.compiled.bezier as kernels
     monkeypatch.setenv("MESHMARK_COMPILED", mode)
+    kept = bz.BezierOperator.values_then_linearised
     with monkeypatch.context() as patched:  # the weights fitted again for each further round
         patched.setattr(bz.BezierOperator, "values_then_linearised",
-                        lambda self, P: (self.linearised_values(P), lambda: self.linearised(P)))
+                        lambda self, P: (kept(self, P)[0], lambda: self.linearised(P)))
         reference, _ = get_scheme("spoa", operator="bezier").embed(small_bunny, "a")
     calls = {"linearised": 0, "rounds": 0, "fits": 0}
 

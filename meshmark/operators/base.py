@@ -178,9 +178,9 @@ class NeighbourhoodOperator(ABC):
         return self
 
     def linearised_values(self, points: np.ndarray) -> np.ndarray:
-        """``H`` at ``points`` as :meth:`linearised` at ``points`` reads it there; an operator whose
-        weights cost more than its values (``bezier``) skips the weights."""
-        return self.linearised(points)(points)
+        """``H`` at ``points`` as :meth:`linearised` at ``points`` reads it there (``bezier``: the
+        patch itself, which equals ``W r`` to rounding)."""
+        return self.values_then_linearised(points)[0]
 
     def values_then_linearised(
         self, points: np.ndarray

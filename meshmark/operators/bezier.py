@@ -297,32 +297,13 @@ class BezierOperator(NeighbourhoodOperator):
         )
         return LinearisedOperator(W, self.support, self.valid, source=self.describe())
 
-    def linearised_values(self, points: np.ndarray) -> np.ndarray:
-        """``H`` at ``points`` as :meth:`linearised` at ``points`` gives it (``W r`` there, to
-        rounding), without finding the weights: the patch over the support of every vertex, eq 11
-        where it falls back."""
-        points = np.asarray(points, dtype=np.float64)
-        H = self._fallback(points)
-        if self._kernel:
-            from ..compiled.bezier import patch_csr
-
-            rows_all = self._candidates()
-            S = self.support
-            h, ok, _, _ = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge,
-                                    self.central, False)
-            rows, h = rows_all[ok], h[ok]
-        else:
-            rows, h, _ = self._patches(points, want_weights=False)
-        H[rows] = h
-        self._record_fitted(rows, H.shape[0])
-        return H
-
     def values_then_linearised(
         self, points: np.ndarray
     ) -> tuple[np.ndarray, Callable[[], NeighbourhoodOperator]]:
-        """:meth:`linearised_values` at ``points`` and a function returning :meth:`linearised`
-        there from the same fit: the weights are kept (a few percent more than the values alone),
-        so that a second round of an embedding does not fit the patches again."""
+        """``H`` at ``points`` as :meth:`linearised` at ``points`` gives it (``W r`` there, to
+        rounding; the patch over the support of every vertex, eq 11 where it falls back), and a
+        function returning that operator from the same fit: the weights are kept (a few percent
+        more than the values alone), so that a second round of an embedding fits no patch again."""
         points = np.asarray(points, dtype=np.float64)
         H = self._fallback(points)
         if self._kernel:
