@@ -27,6 +27,7 @@ from .cli_common import (
     KEYGEN_DESCRIPTION,
     _check_output,
     _emit,
+    _flag_text,
     _key_text,
     _limits,
     _load_mesh,
@@ -55,6 +56,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
     from meshmark.io import check_target
     from meshmark.keys import canonical_key, key_fingerprint, weak_key_warning
     from meshmark.schemes import DEFAULT_P_FA
+    from meshmark.search import plain_key_note, settings_to_give
 
     _check_output(args.input, args.output)
     key = _read_key(args)
@@ -77,12 +79,15 @@ def cmd_embed(args: argparse.Namespace) -> int:
                               normals="keep" if args.keep_normals else "recompute")
     if weak:
         warnings.insert(0, weak)
+    flags = " ".join(_flag_text(name, value) for name, value in settings_to_give(scheme).items())
+    note = plain_key_note(key, scheme, _flag_text, separator=" ", keeping=(
+        f"a key file that records them: meshmark keygen KEYFILE {flags}, then embed with --key-file KEYFILE"))
     info = report.to_dict()
     details = info.pop("details")
     details.pop("interval_ratios", None)
     details.pop("moved_per_pass", None)
     payload = {"output": args.output, "key_fingerprint": key_fingerprint(key), **info,
-               "details": details, "warnings": warnings, "written": written}
+               "details": details, "warnings": warnings, "written": written, "note": note}
     stored = "float32" if _lossy(args.output) else "float64"
     lines = [
         f"wrote {args.output} ({marked.n_vertices} vertices, {marked.n_faces} faces, {stored})",
@@ -96,6 +101,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
         *[f"{k}: {v}" for k, v in details.items()],
         *_written_lines(args.input, written),
         *[f"warning: {w}" for w in warnings],
+        *([f"note: {note}"] if note else []),
     ]
     _emit(args, payload, lines)
     return 0

@@ -33,6 +33,7 @@ from .keys import Key, KeyLike, canonical_key, resolve_scheme, weak_key_warning
 from .limits import LimitExceededError, Limits, time_limit
 from .mesh import Mesh
 from .schemes import DetectionResult, EmbedReport, Scheme, describe_scheme, get_scheme, scheme_names
+from .search import plain_key_note
 
 __version__ = "0.1.0"
 
@@ -72,6 +73,14 @@ def embed(
         Same faces, vertex count and order; float64 positions.
     report : EmbedReport
 
+    Warns
+    -----
+    UserWarning
+        For a plain key (not a :class:`Key` that records settings) with settings that
+        :func:`detect` given the key alone would not read (a scheme other than the searched ones,
+        or parameters other than its defaults): it names what :func:`detect` needs
+        (:func:`meshmark.search.plain_key_note`); and for a short key.
+
     Examples
     --------
     >>> import meshmark
@@ -88,6 +97,9 @@ def embed(
     marked, report = chosen.embed(mesh, secret)
     if verify:
         chosen.verify(marked, secret, report, allow_weak=allow_weak)
+    note = plain_key_note(key, chosen)
+    if note:  # detect(marked, key) alone would read this mark as not marked
+        warnings.warn(note, UserWarning, stacklevel=2)
     return marked, report
 
 

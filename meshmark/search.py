@@ -11,12 +11,13 @@ unmarked mesh reads as marked by any of them.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from .errors import ConfigError, MeshmarkError
 from .keys import DEFAULT_SCHEME, Key, KeyLike
 from .mesh import Mesh
-from .schemes import DetectionResult, get_scheme, scheme_names
+from .schemes import DetectionResult, Scheme, get_scheme, scheme_names
 
 #: the schemes a plain key is read with, in this order: every built-in scheme, the default first, then
 #: the decimation-robust mark, the paper's first scheme and the two noise-robust comparison schemes
@@ -109,4 +110,62 @@ def detect_any(
         p_value_empirical=min(1.0, chosen.p_value_empirical * len(names)), details=details)
 
 
-__all__ = ["SEARCHED_SCHEMES", "detect_any", "reads_every_scheme"]
+def settings_to_give(scheme: Scheme) -> dict[str, Any]:
+    """What a detection with a plain key must be told to read the mark that ``scheme`` embeds.
+
+    Empty when the search of :func:`detect_any` reads it (a scheme of :data:`SEARCHED_SCHEMES` at
+    its defaults); otherwise the scheme's name (``"scheme"``) and every parameter that differs from
+    the scheme's default, as the embedding used them.
+
+    Examples
+    --------
+    >>> from meshmark import get_scheme
+    >>> settings_to_give(get_scheme("spoa")), settings_to_give(get_scheme("spoa", b=0.6))
+    ({}, {})
+    >>> settings_to_give(get_scheme("spoa", operator="bezier", t_deg=1.0))
+    {'scheme': 'spoa', 't_deg': 1.0, 'operator': 'bezier'}
+    """
+    defaults = get_scheme(scheme.name).params
+    differing = {name: value for name, value in scheme.params.items()
+                 if name not in defaults or defaults[name] != value}
+    if scheme.name in SEARCHED_SCHEMES and not differing:
+        return {}
+    return {"scheme": scheme.name, **differing}
+
+
+def plain_key_note(
+    key: KeyLike,
+    scheme: Scheme,
+    given_text: Callable[[str, Any], str] | None = None,
+    keeping: str = "a key that records them (meshmark.Key.generate)",
+    separator: str = ", ",
+) -> str | None:
+    """For a mark embedded with ``key`` by ``scheme``: what a detection given the key alone would
+    miss, as a sentence, or None when it finds the mark (the key records its settings, or
+    :func:`detect_any` reads them).  ``given_text(name, value)`` words a setting (default
+    ``name=value``, joined by ``separator``); ``keeping`` says how to keep the settings with the key.
+
+    Examples
+    --------
+    >>> from meshmark import get_scheme
+    >>> plain_key_note("plain-key-0123456789", get_scheme("spoa")) is None
+    True
+    >>> print(plain_key_note("plain-key-0123456789", get_scheme("spoa", t_deg=1.0)))
+    a plain key records no settings, and a detection given the key alone reads each built-in scheme \
+at its defaults: detect this mark with scheme='spoa', t_deg=1, or use a key that records them \
+(meshmark.Key.generate)
+    """
+    if isinstance(key, Key) and key.settings:
+        return None
+    settings = settings_to_give(scheme)
+    if not settings:
+        return None
+    from .params import show
+
+    word = given_text or (lambda name, value: f"{name}={show(value)}")
+    given = separator.join(word(name, value) for name, value in settings.items())
+    return ("a plain key records no settings, and a detection given the key alone reads each built-in "
+            f"scheme at its defaults: detect this mark with {given}, or use {keeping}")
+
+
+__all__ = ["SEARCHED_SCHEMES", "detect_any", "plain_key_note", "reads_every_scheme", "settings_to_give"]

@@ -146,6 +146,7 @@ def test_embedding_is_deterministic_and_key_dependent(small_bunny):
     assert not np.array_equal(scheme.key_bits(7), get_scheme("cho-2").key_bits(7))
 
 
+@pytest.mark.filterwarnings("ignore:a plain key records no settings")  # settings given on purpose
 def test_stronger_alpha_distorts_more(small_bunny):
     weak = meshmark.embed(small_bunny, KEY, scheme="cho-2", alpha=0.05)[1]
     strong = meshmark.embed(small_bunny, KEY, scheme="cho-2", alpha=0.3)[1]

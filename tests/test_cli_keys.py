@@ -155,6 +155,7 @@ def test_a_spoa_robust_key_file_embeds_and_detects_with_no_scheme_flag_on_a_mesh
     assert result.detected and result.scheme == "spoa-robust"
 
 
+@pytest.mark.filterwarnings("ignore:a plain key records no settings")  # settings given on purpose
 def test_the_key_file_secret_embeds_the_watermark_of_the_same_text_as_a_plain_key(tmp_path, work):
     assert meshmark_cli("meshmark keygen k.key --scheme spoa --param t_deg=1.2", tmp_path).returncode == 0
     secret = json.loads((tmp_path / "k.key").read_text())["secret"]
@@ -289,6 +290,7 @@ def test_the_embed_report_gives_the_z_score_reached(work):
     assert report["key_fingerprint"] == key_fingerprint(PLAIN) and PLAIN not in out.stdout
 
 
+@pytest.mark.filterwarnings("ignore:a plain key records no settings")  # settings given on purpose
 def test_the_api_raises_the_same_error_unless_verify_is_false(small_bunny):
     with pytest.raises(EmbedVerificationError, match="b = 100 leaves no vertex in the tails") as caught:
         meshmark.embed(small_bunny, PLAIN, "spoa", b=100)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from conftest import apply_similarity, moved_along_rays, random_similarity
@@ -21,7 +23,9 @@ def spoa_marked(bunny):
 
 @pytest.fixture(scope="module")
 def poa_marked(small_bunny):
-    return meshmark.embed(small_bunny, key="poa-key-Qx7-0011", scheme="poa", n_marks=150)
+    with warnings.catch_warnings():  # a plain key with n_marks on purpose
+        warnings.filterwarnings("ignore", "a plain key records no settings")
+        return meshmark.embed(small_bunny, key="poa-key-Qx7-0011", scheme="poa", n_marks=150)
 
 
 def test_registry_names_and_errors():

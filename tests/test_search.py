@@ -4,6 +4,10 @@ the whole search."""
 
 from __future__ import annotations
 
+import json
+import re
+import warnings
+
 import pytest
 from as_typed import meshmark_cli
 from scipy.special import ndtri
@@ -109,3 +113,39 @@ def test_the_detect_help_names_the_searched_schemes(tmp_path):
     text = " ".join(meshmark_cli("meshmark detect --help", tmp_path).stdout.split())
     said = text.split("--scheme SCHEME registered", 1)[1].split("--param NAME=VALUE", 1)[0]
     assert all(name in said for name in SEARCHED_SCHEMES) and f"p_fa/{len(SEARCHED_SCHEMES)}" in said
+
+
+def test_an_embedding_that_a_key_alone_would_not_find_names_what_detection_needs(tmp_path):
+    """A plain key with settings other than a searched scheme's defaults: embed says which flags
+    detect needs (they find the mark, the key alone does not); defaults and key files say nothing."""
+    out = meshmark_cli(f"meshmark embed bunny-small marked.ply --scheme spoa --param t_deg=1.0 --key {PLAIN}",
+                       tmp_path)
+    assert out.returncode == 0, out.stderr
+    note = [line for line in out.stdout.splitlines()
+            if line.startswith("note: a plain key records no settings")]
+    assert len(note) == 1, out.stdout
+    flags = re.search(r"detect this mark with (.*?), or use", note[0]).group(1)
+    assert flags == "--scheme spoa --param t_deg=1"
+    assert "meshmark keygen KEYFILE --scheme spoa --param t_deg=1, then embed with --key-file" in note[0]
+    named = meshmark_cli(f"meshmark detect marked.ply --key {PLAIN} {flags}", tmp_path)
+    assert named.stdout.startswith("marked: z = "), named.stdout
+    alone = meshmark_cli(f"meshmark detect marked.ply --key {PLAIN}", tmp_path)
+    assert alone.stdout.startswith("not marked: "), alone.stdout
+    assert meshmark_cli("meshmark keygen t1.key --scheme spoa --param t_deg=1.0", tmp_path).returncode == 0
+    for flags in (f"--scheme spoa-robust --allow-weak --key {PLAIN}",
+                  f"--scheme spoa --param b=0.6 --key {PLAIN}", "--key-file t1.key"):
+        quiet = meshmark_cli(f"meshmark embed bunny-small other.ply {flags} --json", tmp_path)
+        assert quiet.returncode == 0 and json.loads(quiet.stdout)["note"] is None, (flags, quiet.stdout)
+        (tmp_path / "other.ply").unlink()
+
+
+def test_the_api_warns_when_a_key_alone_would_not_find_the_mark():
+    mesh = data.load("bunny-small")
+    with pytest.warns(UserWarning, match=r"detect this mark with scheme='spoa', t_deg=1, or use a key"):
+        marked, _ = meshmark.embed(mesh, PLAIN, scheme="spoa", t_deg=1.0)
+    assert not meshmark.detect(marked, PLAIN).detected
+    assert meshmark.detect(marked, PLAIN, scheme="spoa", t_deg=1.0).detected
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        meshmark.embed(mesh, PLAIN, scheme="spoa-robust", allow_weak=True)
+        meshmark.embed(mesh, Key.generate(scheme="spoa", t_deg=1.0))
