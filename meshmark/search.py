@@ -115,7 +115,8 @@ def settings_to_give(scheme: Scheme) -> dict[str, Any]:
 
     Empty when the search of :func:`detect_any` reads it (a scheme of :data:`SEARCHED_SCHEMES` at
     its defaults); otherwise the scheme's name (``"scheme"``) and every parameter that differs from
-    the scheme's default, as the embedding used them.
+    the scheme's default, as the embedding used them (every parameter, for a scheme instance whose
+    name is not registered).
 
     Examples
     --------
@@ -125,7 +126,7 @@ def settings_to_give(scheme: Scheme) -> dict[str, Any]:
     >>> settings_to_give(get_scheme("spoa", operator="bezier", t_deg=1.0))
     {'scheme': 'spoa', 't_deg': 1.0, 'operator': 'bezier'}
     """
-    defaults = get_scheme(scheme.name).params
+    defaults = get_scheme(scheme.name).params if scheme.name in scheme_names() else {}
     differing = {name: value for name, value in scheme.params.items()
                  if name not in defaults or defaults[name] != value}
     if scheme.name in SEARCHED_SCHEMES and not differing:
@@ -160,6 +161,9 @@ at its defaults: detect this mark with scheme='spoa', t_deg=1, or use a key that
     settings = settings_to_give(scheme)
     if not settings:
         return None
+    if scheme.name not in scheme_names():
+        return (f"a plain key records no settings, and no detection reads {scheme.name!r}, which is not a "
+                "registered scheme, unless it is given: detect this mark with the same scheme")
     from .params import show
 
     word = given_text or (lambda name, value: f"{name}={show(value)}")

@@ -149,3 +149,17 @@ def test_the_api_warns_when_a_key_alone_would_not_find_the_mark():
         warnings.simplefilter("error")
         meshmark.embed(mesh, PLAIN, scheme="spoa-robust", allow_weak=True)
         meshmark.embed(mesh, Key.generate(scheme="spoa", t_deg=1.0))
+
+
+def test_an_unregistered_scheme_instance_embeds_and_is_named_as_the_one_to_detect_with():
+    from meshmark.schemes.spoa import SPOA
+
+    class Unregistered(SPOA):
+        name = "spoa-unregistered"
+
+    scheme = Unregistered(t_deg=1.0)
+    mesh = data.load("bunny-small")
+    with pytest.warns(UserWarning, match="'spoa-unregistered', which is not a registered scheme"):
+        marked, report = meshmark.embed(mesh, PLAIN, scheme=scheme)
+    assert report.scheme == "spoa-unregistered"
+    assert meshmark.detect(marked, PLAIN, scheme=scheme).detected
