@@ -185,10 +185,9 @@ class NeighbourhoodOperator(ABC):
     def values_then_linearised(
         self, points: np.ndarray
     ) -> tuple[np.ndarray, Callable[[], NeighbourhoodOperator]]:
-        """:meth:`linearised_values` at ``points``, and a function that returns
-        :meth:`linearised` at the same ``points`` (the same operator, bit for bit) without fitting
-        again: for an embedding that reads ``H`` after a round and needs the weights only if
-        another round follows."""
+        """``H`` at ``points`` as :meth:`linearised` at ``points`` reads it, and a function that
+        returns that operator (the same, bit for bit) without fitting again: for an embedding that
+        reads ``H`` after a round and needs the weights only if another round follows."""
         fixed = self.linearised(points)
         return fixed(points), lambda: fixed
 
