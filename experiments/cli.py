@@ -27,7 +27,6 @@ from .cli_common import (
     KEYGEN_DESCRIPTION,
     _check_output,
     _emit,
-    _flag_text,
     _key_text,
     _limits,
     _load_mesh,
@@ -36,6 +35,7 @@ from .cli_common import (
     _read_key,
     _save_verified,
     _scheme,
+    _setting_flags,
     _written_lines,
 )
 from .cli_tools import (
@@ -79,8 +79,11 @@ def cmd_embed(args: argparse.Namespace) -> int:
                               normals="keep" if args.keep_normals else "recompute")
     if weak:
         warnings.insert(0, weak)
-    flags = " ".join(_flag_text(name, value) for name, value in settings_to_give(scheme).items())
-    note = plain_key_note(key, scheme, _flag_text, separator=" ", keeping=(
+    def given(name, value):  # as flags the command line reads back
+        return " ".join(_setting_flags(name, value))
+
+    flags = " ".join(given(name, value) for name, value in settings_to_give(scheme).items())
+    note = plain_key_note(key, scheme, given, separator=" ", keeping=(
         f"a key file that records them: meshmark keygen KEYFILE {flags}, then embed with --key-file KEYFILE"))
     info = report.to_dict()
     details = info.pop("details")

@@ -72,6 +72,18 @@ def _flag_text(name: str, value: Any) -> str:
     return f"--param {name}={text.strip(chr(39))}"
 
 
+def _setting_flags(name: str, value: Any) -> list[str]:
+    """The flags that give a setting on the command line, each ready for a shell: a nested value
+    as one dotted ``--param`` per entry (``--param operator_params.projection=central``)."""
+    import shlex
+
+    if name == "scheme":
+        return [f"--scheme {shlex.quote(str(value))}"]
+    if isinstance(value, dict):
+        return [flag for key, inner in value.items() for flag in _setting_flags(f"{name}.{key}", inner)]
+    return [f"--param {shlex.quote(_flag_text(name, value).removeprefix('--param '))}"]
+
+
 def _key_text(key) -> str:
     """The key as reports name it: its fingerprint (never the secret) and where it came from."""
     from meshmark.keys import Key, key_fingerprint

@@ -163,3 +163,17 @@ def test_an_unregistered_scheme_instance_embeds_and_is_named_as_the_one_to_detec
         marked, report = meshmark.embed(mesh, PLAIN, scheme=scheme)
     assert report.scheme == "spoa-unregistered"
     assert meshmark.detect(marked, PLAIN, scheme=scheme).detected
+
+
+@pytest.mark.parametrize("given", [
+    "--scheme spoa --param operator=bezier --param operator_params.projection=central",
+    "--scheme spoa-robust --param thresholds=0.3,0.5 --allow-weak",
+])
+def test_the_flags_the_note_names_are_ones_the_command_line_reads(tmp_path, given):
+    """Nested settings come back as dotted --param flags, lists as comma-separated values."""
+    out = meshmark_cli(f"meshmark embed bunny-small marked.ply {given} --key {PLAIN} --json", tmp_path)
+    assert out.returncode == 0, out.stderr
+    flags = re.search(r"detect this mark with (.*?), or use", json.loads(out.stdout)["note"]).group(1)
+    assert flags == given.replace(" --allow-weak", "")
+    named = meshmark_cli(f"meshmark detect marked.ply --key {PLAIN} {flags} --json", tmp_path)
+    assert named.returncode == 0 and json.loads(named.stdout)["detected"], named.stdout
