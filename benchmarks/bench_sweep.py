@@ -9,8 +9,9 @@ the sweep itself into a temporary directory, and prints the times and their rati
 ``--kill-at F`` measures resumption instead: a run (by default the Bunny, 100 + 100 keys,
 0/10/20 % decimation, 2 workers) is timed uninterrupted, then started again in a new process and
 killed with SIGKILL after ``F`` of that time (and again, once ``F`` of its tasks have written their
-shards), and resumed; the script prints how long each resumed run took against the uninterrupted
-one, and whether its rows equal the uninterrupted run's, row for row.
+shards), and resumed; ``--repeats`` rounds (3) of the three, each resumed run set against its own
+round's uninterrupted run.  The script prints the medians and every round's ratio, and whether the
+resumed runs' rows equal the uninterrupted run's, row for row.
 
 Run: ``python benchmarks/bench_sweep.py [--config configs/table2.yaml] [--keys N] [--workers W]``
 or ``python benchmarks/bench_sweep.py --kill-at 0.5``.
@@ -130,7 +131,11 @@ def _run_command(config: Path, out: Path) -> list[str]:
             "--no-figures"]
 
 
-def killed_and_resumed(kill_at: float, keys: int | None = None) -> None:
+def killed_and_resumed(kill_at: float, keys: int | None = None, repeats: int = 3) -> None:
+    """``repeats`` rounds, each an uninterrupted run and, right after it, the run killed at
+    ``kill_at`` of that run's time and of its tasks and resumed: each resumed run is set against the
+    uninterrupted run of its own round (the machine's speed drifts between rounds), and the
+    medians over rounds are printed with their ranges."""
     import pandas as pd
 
     from experiments.runner import compare_trials
@@ -140,33 +145,44 @@ def killed_and_resumed(kill_at: float, keys: int | None = None) -> None:
         config = Path(tmp) / "bench-kill.yaml"
         n = keys or 100
         config.write_text(KILL_CONFIG.replace("correct: 100, wrong: 100", f"correct: {n}, wrong: {n}"))
-        clean = Path(tmp) / "clean"
-        started = time.perf_counter()
-        subprocess.run(_run_command(config, clean), env=env, check=True, capture_output=True)
-        whole = time.perf_counter() - started
-        n_tasks = len(list((clean / "shards").glob("*.parquet")))
-        print(f"uninterrupted run (Bunny, {n} + {n} keys, 0/10/20 %, 2 workers, {n_tasks} tasks): "
-              f"{whole:.1f} s wall")
-        for when in ("time", "tasks"):  # killed at that share of the run's time, or of its tasks done
-            out = Path(tmp) / f"killed-{when}"
-            child = subprocess.Popen(_run_command(config, out), env=env, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL, start_new_session=True)
-            if when == "time":
-                time.sleep(kill_at * whole)
-            else:
-                while len(list((out / "shards").glob("*.parquet"))) < kill_at * n_tasks:
-                    time.sleep(0.02)
-            os.killpg(child.pid, signal.SIGKILL)  # the run and its workers, no cleanup at all
-            child.wait()
-            shards = len(list((out / "shards").glob("*.parquet")))
+        first_clean = None
+        wholes: list[float] = []
+        ratios: dict[str, list[float]] = {"time": [], "tasks": []}
+        kept: dict[str, list[int]] = {"time": [], "tasks": []}
+        all_same = True
+        for round_index in range(repeats):
+            clean = Path(tmp) / f"clean-{round_index}"
             started = time.perf_counter()
-            subprocess.run(_run_command(config, out), env=env, check=True, capture_output=True)
-            resumed = time.perf_counter() - started
-            same = compare_trials(pd.read_parquet(clean / "trials.parquet"),
-                                  pd.read_parquet(out / "trials.parquet"))
-            print(f"killed at {kill_at:.0%} of its {when} ({shards} shards kept): resumed in "
-                  f"{resumed:.1f} s = {resumed / whole:.2f} of the uninterrupted run (target "
-                  f"{RESUME_TARGET:.2f}); rows equal to the uninterrupted run's: {same}")
+            subprocess.run(_run_command(config, clean), env=env, check=True, capture_output=True)
+            whole = time.perf_counter() - started
+            wholes.append(whole)
+            first_clean = first_clean or clean
+            n_tasks = len(list((clean / "shards").glob("*.parquet")))
+            for when in ("time", "tasks"):  # killed at that share of the run's time, or of its tasks done
+                out = Path(tmp) / f"killed-{when}-{round_index}"
+                child = subprocess.Popen(_run_command(config, out), env=env, stdout=subprocess.DEVNULL,
+                                         stderr=subprocess.DEVNULL, start_new_session=True)
+                if when == "time":
+                    time.sleep(kill_at * whole)
+                else:
+                    while len(list((out / "shards").glob("*.parquet"))) < kill_at * n_tasks:
+                        time.sleep(0.02)
+                os.killpg(child.pid, signal.SIGKILL)  # the run and its workers, no cleanup at all
+                child.wait()
+                kept[when].append(len(list((out / "shards").glob("*.parquet"))))
+                started = time.perf_counter()
+                subprocess.run(_run_command(config, out), env=env, check=True, capture_output=True)
+                ratios[when].append((time.perf_counter() - started) / whole)
+                all_same &= compare_trials(pd.read_parquet(first_clean / "trials.parquet"),
+                                           pd.read_parquet(out / "trials.parquet"))
+        print(f"uninterrupted run (Bunny, {n} + {n} keys, 0/10/20 %, 2 workers, {n_tasks} tasks): "
+              f"{np.median(wholes):.1f} s wall, median of {repeats} ({min(wholes):.1f}-{max(wholes):.1f})")
+        for when in ("time", "tasks"):
+            values = ratios[when]
+            print(f"killed at {kill_at:.0%} of its {when} ({min(kept[when])}-{max(kept[when])} shards kept), "
+                  f"resumed: {np.median(values):.2f} of its round's uninterrupted run, median of {repeats} "
+                  f"({', '.join(f'{v:.2f}' for v in values)}; target {RESUME_TARGET:.2f})")
+        print(f"rows of every resumed run equal to the uninterrupted run's, row for row: {all_same}")
 
 
 def main() -> None:
@@ -176,10 +192,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--kill-at", type=float, default=None,
                         help="measure resumption: kill a run after this share of its time")
+    parser.add_argument("--repeats", type=int, default=3, help="rounds of the killed-run measurement")
     args = parser.parse_args()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     if args.kill_at is not None:
-        killed_and_resumed(args.kill_at, args.keys)
+        killed_and_resumed(args.kill_at, args.keys, args.repeats)
     else:
         sweep_against_floor(args.config, args.keys, args.workers)
 
