@@ -4,7 +4,8 @@ The decimations of a sweep's protocol are a floor.  This script times fast-simpl
 for those decimations (the same meshes, levels, number of decimations and worker processes: one
 call per decimation, on the mesh the protocol decimates), and again as the sweep runs them (one
 call per marked mesh, to its deepest level, the shallower ones read off its collapses), then runs
-the sweep itself into a temporary directory, and prints the times and their ratios.
+the sweep itself into a temporary directory, times the decimations one call each again, and prints
+the times and their ratios (against the mean of the two timings that bracket the sweep).
 
 ``--kill-at F`` measures resumption instead: a run (by default the Bunny, 100 + 100 keys,
 0/10/20 % decimation, 2 workers) is timed uninterrupted, then started again in a new process and
@@ -100,22 +101,30 @@ def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> N
 
     resolved = resolve_config(config, keys=keys)
     workers = workers or resolved.config.executor.workers
-    floor, count = decimator_floor(resolved, workers)
-    print(f"decimator alone: {count} fast-simplification calls on {workers} workers, {floor:.1f} s wall")
+    before, count = decimator_floor(resolved, workers)
+    print(f"decimator alone: {count} fast-simplification calls on {workers} workers, {before:.1f} s wall")
     shared, shared_count = decimator_floor(resolved, workers, shared=True)
     print(f"decimator alone, one call per marked mesh to its deepest level (as the sweep decimates): "
           f"{shared_count} calls, {shared:.1f} s wall")
     with tempfile.TemporaryDirectory() as out:
         summary = run(config, keys=keys, workers=workers, out_dir=out, progress=False, verbose=False)
     timing = summary["timing"]
+    # timed again after the sweep: the machine's speed drifts by tens of percent within minutes, so
+    # the ratios are taken against the mean of the two timings that bracket the sweep
+    after, _ = decimator_floor(resolved, workers)
+    floor = (before + after) / 2
+    print(f"decimator alone again, after the sweep: {after:.1f} s wall (the ratios below use the mean of "
+          f"the two, {floor:.1f} s)")
     operators = {scheme.get("operator", "mean") for scheme in resolved.schemes}
     target = max(SWEEP_TARGETS.get(op, SWEEP_TARGETS["bezier"]) for op in operators)
     print(f"sweep ({resolved.config.name}, {summary['n_rows']} trials, {summary['n_tasks']} tasks): compute "
           f"{timing['compute_wall']:.1f} s, with tables and figures {timing['wall']:.1f} s wall; "
           f"worker-seconds: embed {timing['embed']:.0f}, attack {timing['attack']:.0f}, "
           f"detect {timing['detect']:.0f}, other {timing['other']:.0f}")
-    print(f"ratio to the decimator alone: compute {timing['compute_wall'] / floor:.2f}x, "
-          f"whole run {timing['wall'] / floor:.2f}x (target {target:.1f}x)")
+    compute = timing["compute_wall"]
+    print(f"ratio to the decimator alone: compute {compute / floor:.2f}x, whole run "
+          f"{timing['wall'] / floor:.2f}x (target {target:.1f}x; against the timing before / after "
+          f"alone: compute {compute / before:.2f}x / {compute / after:.2f}x)")
     print(f"ratio to its one call per marked mesh: compute {timing['compute_wall'] / shared:.2f}x, "
           f"whole run {timing['wall'] / shared:.2f}x")
     # the machine's speed drifts between the timings above; within the sweep, its own attacks
