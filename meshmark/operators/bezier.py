@@ -307,12 +307,7 @@ class BezierOperator(NeighbourhoodOperator):
         points = np.asarray(points, dtype=np.float64)
         H = self._fallback(points)
         if self._kernel:
-            from ..compiled.bezier import patch_csr
-
-            rows_all = self._candidates()
-            S = self.support
-            h, ok, weights, heights = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge,
-                                                self.central)
+            rows_all, h, ok, weights, heights = self._compiled_fit(points)
             H[rows_all[ok]] = h[ok]
             self._record_fitted(rows_all[ok], H.shape[0])
             return H, lambda: self._assembled(points, rows_all, ok, weights, heights)
@@ -321,15 +316,21 @@ class BezierOperator(NeighbourhoodOperator):
         self._record_fitted(rows, H.shape[0])
         return H, lambda: self._linearised_from(points, rows, entries)
 
-    def _linearised_compiled(self, points: np.ndarray) -> NeighbourhoodOperator:
-        """:meth:`linearised` with the compiled patch, ``W`` assembled as CSR by a kernel (the
-        same matrix, entry for entry, without the COO round trip and the ring-1 transposes)."""
+    def _compiled_fit(self, points: np.ndarray):
+        """The compiled patch of every candidate over its support: ``(rows, H, ok, weights,
+        heights)`` (:func:`meshmark.compiled.bezier.patch_csr`)."""
         from ..compiled.bezier import patch_csr
 
         rows_all = self._candidates()
         S = self.support
-        _, ok, weights, heights = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge,
+        h, ok, weights, heights = patch_csr(points, self.axes, S.indptr, S.indices, rows_all, self.ridge,
                                             self.central)
+        return rows_all, h, ok, weights, heights
+
+    def _linearised_compiled(self, points: np.ndarray) -> NeighbourhoodOperator:
+        """:meth:`linearised` with the compiled patch, ``W`` assembled as CSR by a kernel (the
+        same matrix, entry for entry, without the COO round trip and the ring-1 transposes)."""
+        rows_all, _, ok, weights, heights = self._compiled_fit(points)
         return self._assembled(points, rows_all, ok, weights, heights)
 
     def _assembled(self, points: np.ndarray, rows_all: np.ndarray, ok: np.ndarray, weights: np.ndarray,
