@@ -56,7 +56,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
     from meshmark.io import check_target
     from meshmark.keys import canonical_key, key_fingerprint, weak_key_warning
     from meshmark.schemes import DEFAULT_P_FA
-    from meshmark.search import plain_key_note, settings_to_give
+    from meshmark.search import plain_key_note
 
     _check_output(args.input, args.output)
     key = _read_key(args)
@@ -79,12 +79,12 @@ def cmd_embed(args: argparse.Namespace) -> int:
                               normals="keep" if args.keep_normals else "recompute")
     if weak:
         warnings.insert(0, weak)
+
     def given(name, value):  # as flags the command line reads back
         return " ".join(_setting_flags(name, value))
 
-    flags = " ".join(given(name, value) for name, value in settings_to_give(scheme).items())
     note = plain_key_note(key, scheme, given, separator=" ", keeping=(
-        f"a key file that records them: meshmark keygen KEYFILE {flags}, then embed with --key-file KEYFILE"))
+        "a key file that records them: meshmark keygen KEYFILE {given}, then embed with --key-file KEYFILE"))
     info = report.to_dict()
     details = info.pop("details")
     details.pop("interval_ratios", None)

@@ -144,7 +144,8 @@ def plain_key_note(
     """For a mark embedded with ``key`` by ``scheme``: what a detection given the key alone would
     miss, as a sentence, or None when it finds the mark (the key records its settings, or
     :func:`detect_any` reads them).  ``given_text(name, value)`` words a setting (default
-    ``name=value``, joined by ``separator``); ``keeping`` says how to keep the settings with the key.
+    ``name=value``, joined by ``separator``); ``keeping`` says how to keep the settings with the key
+    (``{given}`` in it: the settings as worded).
 
     Examples
     --------
@@ -169,7 +170,7 @@ at its defaults: detect this mark with scheme='spoa', t_deg=1, or use a key that
     word = given_text or (lambda name, value: f"{name}={show(value)}")
     given = separator.join(word(name, value) for name, value in settings.items())
     return ("a plain key records no settings, and a detection given the key alone reads each built-in "
-            f"scheme at its defaults: detect this mark with {given}, or use {keeping}")
+            f"scheme at its defaults: detect this mark with {given}, or use {keeping.format(given=given)}")
 
 
 __all__ = ["SEARCHED_SCHEMES", "detect_any", "plain_key_note", "reads_every_scheme", "settings_to_give"]
