@@ -125,7 +125,7 @@ def sweep_against_floor(config: str, keys: int | None, workers: int | None) -> N
     print(f"ratio to the decimator alone: compute {compute / floor:.2f}x, whole run "
           f"{timing['wall'] / floor:.2f}x (target {target:.1f}x; against the timing before / after "
           f"alone: compute {compute / before:.2f}x / {compute / after:.2f}x)")
-    print(f"ratio to its one call per marked mesh: compute {timing['compute_wall'] / shared:.2f}x, "
+    print(f"ratio to its one call per marked mesh: compute {compute / shared:.2f}x, "
           f"whole run {timing['wall'] / shared:.2f}x")
     # the machine's speed drifts between the timings above; within the sweep, its own attacks
     # stand for the decimator (the calls, and since one call serves all of a mesh's levels, the
@@ -154,7 +154,7 @@ def killed_and_resumed(kill_at: float, keys: int | None = None, repeats: int = 3
         config = Path(tmp) / "bench-kill.yaml"
         n = keys or 100
         config.write_text(KILL_CONFIG.replace("correct: 100, wrong: 100", f"correct: {n}, wrong: {n}"))
-        first_clean = None
+        first_clean = Path(tmp) / "clean-0"  # the rows every resumed run is compared with
         wholes: list[float] = []
         ratios: dict[str, list[float]] = {"time": [], "tasks": []}
         kept: dict[str, list[int]] = {"time": [], "tasks": []}
@@ -165,7 +165,6 @@ def killed_and_resumed(kill_at: float, keys: int | None = None, repeats: int = 3
             subprocess.run(_run_command(config, clean), env=env, check=True, capture_output=True)
             whole = time.perf_counter() - started
             wholes.append(whole)
-            first_clean = first_clean or clean
             n_tasks = len(list((clean / "shards").glob("*.parquet")))
             for when in ("time", "tasks"):  # killed at that share of the run's time, or of its tasks done
                 out = Path(tmp) / f"killed-{when}-{round_index}"
