@@ -7,8 +7,8 @@ internal error (set ``MESHMARK_DEBUG=1`` to see its traceback), 130 when interru
 
 Keys can come from ``--key`` (visible in shell history and process lists),
 ``--key-file PATH`` (a key file made by ``meshmark keygen``, which also gives the scheme and
-its parameters, or a file whose first line is the key) or the ``MESHMARK_KEY`` environment
-variable, in that order of precedence.
+its parameters, or a file whose one line is the key), one of the two, or else the
+``MESHMARK_KEY`` environment variable.
 """
 
 from __future__ import annotations
@@ -219,6 +219,46 @@ class _Parser(argparse.ArgumentParser):
         if callable(self.epilog):
             self.epilog = self.epilog()
         return super().format_help()
+
+    def error(self, message: str):
+        """One line on stderr (not argparse's usage block), with the nearest valid name, and exit 2."""
+        command = self.prog.removeprefix("meshmark").strip()
+        where = f"{command}: " if command else ""
+        self.exit(2, f"meshmark: error: {where}{_with_suggestion(self, message)}; see {self.prog} --help\n")
+
+
+def _with_suggestion(parser: argparse.ArgumentParser, message: str) -> str:
+    """argparse's ``message``, with "did you mean" for an unknown command or option."""
+    import difflib
+    import re
+
+    choice = re.match(r"argument command: invalid choice: '([^']*)'", message)
+    if choice:
+        commands = list(_subcommands(parser))
+        near = difflib.get_close_matches(choice.group(1), commands, n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        return f"unknown command {choice.group(1)!r}{hint}; choose one of {', '.join(commands)}"
+    unknown = re.match(r"unrecognized arguments: (.*)", message)
+    if unknown:
+        words = unknown.group(1).split()
+        options = [o for o in parser._option_string_actions if o.startswith("--")]
+        hints = []
+        for word in words:
+            near = difflib.get_close_matches(word.split("=")[0], options, n=1) if word.startswith("-") else []
+            if not near and word.endswith(".key") and "--key-file" in options:
+                near = [f"--key-file {word}"]
+            hints.append(f"{word} (did you mean {near[0]}?)" if near else word)
+        noun = "argument" if len(words) == 1 else "arguments"
+        return f"unrecognized {noun}: {', '.join(hints)}"
+    return message
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    """The sub-command parsers of ``parser`` by name (empty for a sub-command's own parser)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
 
 
 def _wrap(text: str, indent: str = "  ") -> str:
@@ -441,7 +481,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # told by the sub-command's parser, which knows its options
+        _subcommands(parser)[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return int(args.func(args) or 0)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -11,7 +10,7 @@ from typing import Any
 
 from meshmark.errors import MeshmarkError
 
-from .serialise import jsonable
+from .serialise import strict_json
 
 KEY_HELP = (
     "watermark key. Prefer --key-file PATH or the MESHMARK_KEY environment variable: "
@@ -19,7 +18,7 @@ KEY_HELP = (
 )
 KEY_FILE_HELP = (
     "a key file made by meshmark keygen (it gives the scheme and its parameters too), or a file whose "
-    "first line is the key"
+    "one line is the key"
 )
 
 
@@ -49,6 +48,8 @@ def _parse_params(items: list[str] | None) -> dict[str, Any]:
 
 def _read_key(args: argparse.Namespace):
     """The key: ``--key`` text, a :class:`meshmark.Key` read from ``--key-file``, or ``MESHMARK_KEY``."""
+    if getattr(args, "key", None) and getattr(args, "key_file", None):
+        raise UsageError(f"--key and --key-file {args.key_file} both give a key; give one of them")
     if getattr(args, "key", None):
         return args.key
     if getattr(args, "key_file", None):
@@ -105,22 +106,39 @@ def _limits(args: argparse.Namespace):
     return Limits.from_env(**overrides)
 
 
-def _load_mesh(path: str, args: argparse.Namespace | None = None):
+def _input_path(path: str) -> Path:
+    """The file an input names: itself, or the shipped mesh of that name where no such file exists."""
     from meshmark import data
+
+    if not Path(path).exists() and path in data.names():
+        return data.path(path)
+    return Path(path)
+
+
+def _load_mesh(path: str, args: argparse.Namespace | None = None):
     from meshmark.io import load
 
     limits = _limits(args) if args is not None else None
-    if not Path(path).exists() and path in data.names():
-        return data.load(path, limits=limits)
-    return load(path, limits=limits)
+    return load(_input_path(path), limits=limits)
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a.exists() and b.exists():
+        return os.path.samefile(a, b)
+    return a.resolve() == b.resolve()
 
 
 def _check_output(inp: str, out: str) -> None:
-    src, dst = Path(inp), Path(out)
-    if dst.exists() and src.exists() and os.path.samefile(src, dst):
+    """Refuse an output that would overwrite the input, or a mesh shipped with meshmark."""
+    from meshmark import data
+
+    dst = Path(out)
+    if _same_file(_input_path(inp), dst):
         raise UsageError(f"{out}: the output would overwrite the input; choose another path")
-    if dst.resolve() == src.resolve():
-        raise UsageError(f"{out}: the output would overwrite the input; choose another path")
+    shipped = next((name for name in data.names() if _same_file(data.path(name), dst)), None)
+    if shipped is not None:
+        raise UsageError(f"{out}: the output would overwrite the shipped mesh {shipped!r}; choose another "
+                         "path")
 
 
 def _scheme(args: argparse.Namespace, key, *, detecting: bool = False):
@@ -133,7 +151,7 @@ def _scheme(args: argparse.Namespace, key, *, detecting: bool = False):
 
 def _emit(args: argparse.Namespace, payload: dict, lines: list[str]) -> None:
     if getattr(args, "json", False):
-        print(json.dumps(payload, default=jsonable))
+        print(strict_json(payload))
     else:
         print("\n".join(lines))
 

@@ -142,14 +142,15 @@ def _attack_steps(args: argparse.Namespace, params: dict[str, Any]) -> list[Any]
                          "--attack NAME:LEVEL")
     steps: list[Any] = []
     for spec in args.attack:
+        if args.level is not None and ":" not in spec:
+            spec = f"{spec}:{args.level}"  # --attack NAME --level L is NAME:L
         name, level = attacks.parse_attack_spec(spec)
         if args.level is not None:
             _, given = attacks.parse_attack_spec(f"{name}:{args.level}")
-            if ":" in spec and given != level:
+            if given != level:
                 raise UsageError(f"--attack {spec} gives level {level} and --level gives {args.level}; give "
                                  f"the level once (--attack {name}:{args.level}, or --attack {name} --level "
                                  f"{args.level})")
-            level = given
         steps.append((name, level))
     if params:
         if len(steps) != 1:

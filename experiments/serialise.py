@@ -26,3 +26,31 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     return str(value) if not isinstance(value, (str, int, float, bool, type(None), list, dict)) else value
+
+
+def strict_json(value: Any) -> str:
+    """``value`` as strict JSON text (RFC 8259, which ``JSON.parse`` and ``json.loads`` with
+    ``parse_constant`` refusing NaN accept): a NaN becomes ``null`` (not measured), an infinity
+    its text, and the rest as :func:`jsonable` makes it.
+
+    Examples
+    --------
+    >>> strict_json({"snr_db": float("nan"), "ratio": np.float64(2.0), "v": [np.inf]})
+    '{"snr_db": null, "ratio": 2.0, "v": ["inf"]}'
+    """
+    def plain(item: Any) -> Any:
+        if isinstance(item, np.ndarray):
+            item = item.tolist()
+        elif isinstance(item, np.generic):
+            item = item.item()
+        if isinstance(item, float) and math.isnan(item):
+            return None
+        if isinstance(item, dict):
+            return {str(k) if not isinstance(k, str) else k: plain(v) for k, v in item.items()}
+        if isinstance(item, (list, tuple)):
+            return [plain(v) for v in item]
+        return jsonable(item)
+
+    import json
+
+    return json.dumps(plain(value), allow_nan=False)

@@ -1,0 +1,70 @@
+"""The command line as a new user meets it: options given the wrong way, keys given twice, files
+that are not keys, outputs over shipped meshes, and JSON that strict parsers read."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from as_typed import meshmark_cli, one_line_error
+
+import meshmark
+from meshmark import data
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("cli-usage")
+    meshmark.save(data.load("bunny-small"), folder / "bunny.off")
+    (folder / "plain.key").write_text("a-plain-key-0123456789\n")
+    return folder
+
+
+@pytest.mark.parametrize(("command", "expected"), [
+    ("meshmark detect bunny.off --keyfile plain.key",
+     "unrecognized arguments: --keyfile (did you mean --key-file?)"),
+    ("meshmark detect bunny.off --pfa 0.01", "(did you mean --p-fa?)"),
+    ("meshmark detect bunny.off plain.key", "plain.key (did you mean --key-file plain.key?)"),
+    ("meshmark detec bunny.off", "unknown command 'detec' (did you mean 'detect'?)"),
+    ("meshmark embed bunny.off", "embed: the following arguments are required: output"),
+])
+def test_usage_mistakes_get_one_line_with_the_nearest_option(work, command, expected):
+    line = one_line_error(meshmark_cli(command, work))
+    assert expected in line and "see meshmark" in line
+
+
+def test_attack_level_given_apart(work):
+    apart = meshmark_cli("meshmark attack bunny.off apart.ply --attack noise --level 50 --seed 1", work)
+    joined = meshmark_cli("meshmark attack bunny.off joined.ply --attack noise:50 --seed 1", work)
+    assert apart.returncode == 0 and joined.returncode == 0, apart.stderr
+    assert (work / "apart.ply").read_bytes() == (work / "joined.ply").read_bytes()
+    line = one_line_error(meshmark_cli("meshmark attack bunny.off x.ply --attack noise:40 --level 50", work))
+    assert "give the level once" in line
+
+
+def test_attack_json_is_strict(work):
+    out = meshmark_cli("meshmark attack bunny.off s.ply --attack simplify:0.2 --json", work)
+    assert out.returncode == 0, out.stderr
+
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    facts = json.loads(out.stdout, parse_constant=refuse)["facts"]
+    assert facts[0]["snr_db"] is None  # a decimated mesh has no vertex-wise SNR
+
+
+def test_key_and_key_file_together_is_an_error(work):
+    line = one_line_error(meshmark_cli("meshmark detect bunny.off --key abc --key-file plain.key", work))
+    assert "--key and --key-file plain.key both give a key" in line
+
+
+def test_no_output_over_a_shipped_mesh(work):
+    shipped = data.path("bunny-small")
+    before = shipped.read_bytes()
+    for command in (f"meshmark embed bunny-small {shipped} --key-file plain.key",
+                    f"meshmark embed bunny.off {shipped} --key-file plain.key",
+                    f"meshmark attack bunny-small {shipped} --attack noise:50"):
+        line = one_line_error(meshmark_cli(command, work))
+        assert "would overwrite" in line, command
+    assert shipped.read_bytes() == before
