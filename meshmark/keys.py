@@ -33,7 +33,7 @@ Key files
 
 Embedding and detection with such a key take the scheme and parameters from it; a scheme or
 parameter given beside it that disagrees is an error (:func:`resolve_scheme`).  A file whose
-first line is a plain key (no JSON) is read as that key, with no settings.
+only line is a plain key (no JSON) is read as that key, with no settings.
 """
 
 from __future__ import annotations
@@ -198,7 +198,8 @@ class Key:
     @classmethod
     def load(cls, path: str | os.PathLike) -> Key:
         """Read a key file written by :meth:`save` (or ``meshmark keygen``), or a plain key file (its
-        first line is the key, which then records no settings).
+        one line is the key, which then records no settings; a file of more lines, a mesh for one,
+        is refused).
 
         Raises
         ------
@@ -223,7 +224,12 @@ class Key:
             raise KeyFileError(f"{path}: the key file is empty; put the key on its first line, or make one "
                                "with meshmark keygen")
         if not stripped.startswith("{"):
-            return cls(stripped.splitlines()[0].strip(), path=str(path))
+            lines = [line for line in stripped.splitlines() if line.strip()]
+            if len(lines) > 1:  # a mesh, a README: never a key by accident
+                raise KeyFileError(f"{path}: not a key file: a plain key file holds the key alone on one "
+                                   f"line, and this file has {len(lines)} lines; give the key file, or make "
+                                   "one with meshmark keygen")
+            return cls(lines[0].strip(), path=str(path))
         try:
             fields = json.loads(text)
         except json.JSONDecodeError as exc:

@@ -339,6 +339,9 @@ def test_key_generate_save_load_and_settings(tmp_path, small_bunny):
         meshmark.detect(marked, loaded, "poa")
     with pytest.raises(KeyFileError, match=r"b=0.6 disagrees with the key, which records b = 0.5"):
         meshmark.embed(small_bunny, key, b=0.6)
-    (tmp_path / "plain.txt").write_text("  a-plain-key-0123456789  \nsecond line\n")
+    (tmp_path / "plain.txt").write_text("  a-plain-key-0123456789  \n\n")
     plain = Key.load(tmp_path / "plain.txt")
     assert plain.secret == "a-plain-key-0123456789" and plain.settings is None
+    (tmp_path / "two.txt").write_text("a-plain-key-0123456789\nsecond line\n")
+    with pytest.raises(KeyFileError, match="two.txt: not a key file: .* this file has 2 lines"):
+        Key.load(tmp_path / "two.txt")

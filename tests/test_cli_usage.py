@@ -59,6 +59,14 @@ def test_key_and_key_file_together_is_an_error(work):
     assert "--key and --key-file plain.key both give a key" in line
 
 
+@pytest.mark.parametrize("name", ["bunny.off", "notes.md"])
+def test_a_file_of_several_lines_is_not_a_key(work, name):
+    if name == "notes.md":
+        (work / name).write_text("# meshmark\n\nnotes\n")
+    line = one_line_error(meshmark_cli(f"meshmark embed bunny.off out.ply --key-file {name}", work))
+    assert f"{name}: not a key file" in line and not (work / "out.ply").exists()
+
+
 def test_no_output_over_a_shipped_mesh(work):
     shipped = data.path("bunny-small")
     before = shipped.read_bytes()
