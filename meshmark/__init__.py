@@ -31,7 +31,7 @@ from .errors import (
 from .frame import Frame, canonical_frame
 from .keys import Key, KeyLike, canonical_key, resolve_scheme, weak_key_warning
 from .limits import LimitExceededError, Limits, time_limit
-from .mesh import Mesh
+from .mesh import Mesh, require_mesh
 from .schemes import DetectionResult, EmbedReport, Scheme, describe_scheme, get_scheme, scheme_names
 from .search import plain_key_note
 
@@ -89,6 +89,7 @@ def embed(
     >>> report.verified, report.score > report.threshold
     (True, True)
     """
+    require_mesh(mesh, "meshmark.embed")
     weak = weak_key_warning(key)
     if weak:
         warnings.warn(weak, UserWarning, stacklevel=2)
@@ -129,6 +130,7 @@ def detect(
     """
     from .schemes.base import DEFAULT_N_REFERENCE, DEFAULT_P_FA
 
+    require_mesh(mesh, "meshmark.detect")
     n_reference = DEFAULT_N_REFERENCE if n_reference is None else n_reference
     p_fa = DEFAULT_P_FA if p_fa is None else p_fa
     from .search import detect_any, reads_every_scheme

@@ -6,6 +6,7 @@ just float64 vertex positions ``V`` (n×3) and int64 triangle indices ``F`` (m×
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -147,6 +148,26 @@ class Mesh:
         used = np.zeros(self.n_vertices, dtype=bool)
         used[self.faces.ravel()] = True
         return used
+
+
+def require_mesh(mesh: Any, what: str) -> Mesh:
+    """``mesh`` itself if it is a :class:`Mesh`; otherwise raise :class:`InvalidMeshError` naming
+    what was given and how to make one (a file path needs :func:`meshmark.load` first).
+
+    Examples
+    --------
+    >>> require_mesh("model.ply", "embed")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    meshmark.errors.InvalidMeshError: embed needs a meshmark Mesh, got the str 'model.ply'; load a file ...
+    """
+    if isinstance(mesh, Mesh):
+        return mesh
+    if isinstance(mesh, (str, os.PathLike)):
+        raise InvalidMeshError(f"{what} needs a meshmark Mesh, got the {type(mesh).__name__} {str(mesh)!r}; "
+                               f"load a file first: meshmark.load({str(mesh)!r})")
+    raise InvalidMeshError(f"{what} needs a meshmark Mesh, got {type(mesh).__name__}; make one with "
+                           "meshmark.Mesh(vertices, faces) or meshmark.load(path)")
 
 
 def validate_arrays(vertices, faces, name: str = "<array>") -> tuple[np.ndarray, np.ndarray]:

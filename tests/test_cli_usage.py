@@ -76,3 +76,10 @@ def test_no_output_over_a_shipped_mesh(work):
         line = one_line_error(meshmark_cli(command, work))
         assert "would overwrite" in line, command
     assert shipped.read_bytes() == before
+
+
+def test_the_api_names_a_path_given_for_a_mesh():
+    with pytest.raises(meshmark.InvalidMeshError, match=r"meshmark.load\('model.ply'\)"):
+        meshmark.embed("model.ply", "a-plain-key-0123456789")
+    with pytest.raises(meshmark.InvalidMeshError, match="needs a meshmark Mesh, got NoneType"):
+        meshmark.detect(None, "a-plain-key-0123456789")
