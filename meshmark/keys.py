@@ -345,11 +345,19 @@ out (the key sets the scheme and its parameters), or make a new key with meshmar
     params = dict(params or {})
     if isinstance(scheme, Scheme) and params:
         raise ConfigError("pass parameters either to the scheme instance or here, not both")
+    word = given_text or (lambda n, v: f"scheme {v!r}" if n == "scheme" else f"{n}={show(v)}")
+
+    def read(built: Scheme) -> Scheme:
+        unread = sorted(set(params) & set(built.unread_params))
+        if unread:
+            raise ConfigError(f"{word(unread[0], params[unread[0]])} has no effect: "
+                              f"{built.unread_params[unread[0]]}; leave it out")
+        return built
+
     recorded = key.settings if isinstance(key, Key) else None
     if recorded is None:
-        return scheme if isinstance(scheme, Scheme) else get_scheme(scheme or DEFAULT_SCHEME, **params)
+        return scheme if isinstance(scheme, Scheme) else read(get_scheme(scheme or DEFAULT_SCHEME, **params))
     name, recorded_params = recorded
-    word = given_text or (lambda n, v: f"scheme {v!r}" if n == "scheme" else f"{n}={show(v)}")
     where = f"the key file {key.path}" if key.path else "the key"
 
     def conflict(setting: str, given: Any, kept: Any) -> KeyFileError:
@@ -361,7 +369,14 @@ out (the key sets the scheme and its parameters), or make a new key with meshmar
     wanted = scheme.name if isinstance(scheme, Scheme) else (scheme or name)
     if wanted != name:
         raise conflict("scheme", wanted, name)
-    built = scheme if isinstance(scheme, Scheme) else get_scheme(name, **{**recorded_params, **params})
+    carried = dict(recorded_params)
+    if not isinstance(scheme, Scheme):
+        from .schemes.base import scheme_class
+
+        for follower, leader in scheme_class(name).DETECTION_FOLLOWS.items():
+            if leader in params and params[leader] != recorded_params.get(leader) and follower not in params:
+                carried.pop(follower, None)  # another statistic: its own default thresholds
+    built = scheme if isinstance(scheme, Scheme) else read(get_scheme(name, **{**carried, **params}))
     free = built.detection_only_params if detecting else frozenset()
     now = built.params
     for setting in sorted((set(now) | set(recorded_params)) - free):

@@ -83,3 +83,30 @@ def test_the_api_names_a_path_given_for_a_mesh():
         meshmark.embed("model.ply", "a-plain-key-0123456789")
     with pytest.raises(meshmark.InvalidMeshError, match="needs a meshmark Mesh, got NoneType"):
         meshmark.detect(None, "a-plain-key-0123456789")
+
+
+def test_another_statistic_at_detection_takes_its_own_thresholds():
+    from meshmark.keys import resolve_scheme
+    from meshmark.schemes.spoa_robust import STATISTIC_THRESHOLDS
+
+    key = meshmark.Key.generate(scheme="spoa-robust")
+    assert resolve_scheme(key, detecting=True).params["thresholds"] == STATISTIC_THRESHOLDS["tail-contrast"]
+    tail = resolve_scheme(key, params={"statistic": "tail"}, detecting=True)
+    assert tail.params["statistic"] == "tail" and "thresholds" not in tail.params
+    mean = resolve_scheme(key, params={"statistic": "tail-mean"}, detecting=True)
+    assert mean.params["thresholds"] == STATISTIC_THRESHOLDS["tail-mean"]
+    chosen = resolve_scheme(key, params={"statistic": "tail-mean", "thresholds": [0.3]}, detecting=True)
+    assert chosen.params["thresholds"] == (0.3,)
+    with pytest.raises(meshmark.KeyFileError, match="statistic='tail' disagrees with the key"):
+        resolve_scheme(key, params={"statistic": "tail"})  # embedding: the key decides
+
+
+def test_a_parameter_the_setting_does_not_read_is_an_error():
+    from meshmark.keys import resolve_scheme
+
+    key = meshmark.Key.generate(scheme="spoa-robust")
+    for given in (key, "a-plain-key-0123456789"):
+        with pytest.raises(meshmark.ConfigError, match="b=5 has no effect: statistic 'tail-contrast' reads "
+                                                       "thresholds, not b"):
+            resolve_scheme(given, "spoa-robust", {"b": 5}, detecting=True)
+    assert resolve_scheme(key, params={"statistic": "tail", "b": 0.5}, detecting=True).params["b"] == 0.5

@@ -261,6 +261,17 @@ class Scheme(ABC):
         """
         return frozenset()
 
+    #: detection-only parameters that follow another (``{"thresholds": "statistic"}``): a key's
+    #: recorded value is not carried to a detection that gives the other one a new value
+    DETECTION_FOLLOWS: dict[str, str] = {}
+
+    @property
+    def unread_params(self) -> dict[str, str]:
+        """Parameters that this setting accepts but does not read, each with why (``b`` where the
+        statistic reads ``thresholds``): given with a key, one is an error rather than a silent
+        no-op.  None by default."""
+        return {}
+
     @property
     def preparation(self) -> tuple:
         """How :meth:`prepare` reads a mesh beyond the embedding's parameters: settings that embed

@@ -328,6 +328,16 @@ class SpoaRobust(SPOA):
         if margin != 0:
             self._params["snr_margin_db"] = margin
 
+    DETECTION_FOLLOWS = {"thresholds": "statistic"}
+
+    @property
+    def unread_params(self) -> dict[str, str]:
+        """``b`` where the embedding is ``scale`` and the statistic reads ``thresholds``."""
+        statistic = self._params["statistic"]
+        if self._params["embedding"] == "scale" and statistic in MULTI_THRESHOLD:
+            return {"b": f"statistic {statistic!r} reads thresholds, not b"}
+        return {}
+
     @property
     def detection_only_params(self) -> frozenset[str]:
         """With ``embedding="scale"``, ``b``, ``statistic`` and ``thresholds`` (the shrink does not
