@@ -63,6 +63,30 @@ ENV_VARIABLES: dict[str, str] = {
 }
 
 
+#: the ``meshmark`` option for each field that has one
+CLI_OPTIONS: dict[str, str] = {
+    "max_vertices": "--max-vertices",
+    "max_faces": "--max-faces",
+    "max_bytes": "--max-bytes",
+    "detect_seconds": "--detect-seconds",
+}
+
+
+def raise_advice(field: str) -> str:
+    """How to raise one limit, for a message: the command-line option (if any), the environment
+    variable and the :class:`Limits` field.
+
+    Examples
+    --------
+    >>> raise_advice("max_faces")
+    'raise it with --max-faces, MESHMARK_MAX_FACES or Limits(max_faces=...)'
+    >>> raise_advice("max_gzip_ratio")
+    'raise it with MESHMARK_MAX_GZIP_RATIO or Limits(max_gzip_ratio=...)'
+    """
+    ways = [way for way in (CLI_OPTIONS.get(field), ENV_VARIABLES[field]) if way]
+    return f"raise it with {', '.join(ways)} or Limits({field}=...)"
+
+
 @dataclass(frozen=True)
 class Limits:
     """Bounds on what a mesh file and a detection may cost.
@@ -230,7 +254,7 @@ def time_limit(seconds: float | None, what: str = "detection") -> Iterator[None]
     def on_alarm(signum, frame):  # noqa: ARG001 - signal handler signature
         raise LimitExceededError(
             f"{what} took longer than the time limit of {seconds:g} s; "
-            "raise it with MESHMARK_DETECT_SECONDS (0 for none) or Limits(detect_seconds=...)"
+            f"{raise_advice('detect_seconds')} (0 for none)"
         )
 
     started = time.monotonic()

@@ -110,3 +110,11 @@ def test_a_parameter_the_setting_does_not_read_is_an_error():
                                                        "thresholds, not b"):
             resolve_scheme(given, "spoa-robust", {"b": 5}, detecting=True)
     assert resolve_scheme(key, params={"statistic": "tail", "b": 0.5}, detecting=True).params["b"] == 0.5
+
+
+def test_limit_messages_name_the_option_and_a_text_file_is_no_stl(work):
+    line = one_line_error(meshmark_cli("meshmark info bunny.off --max-faces 100", work))
+    assert "above max_faces=100" in line and "raise it with --max-faces, MESHMARK_MAX_FACES" in line
+    (work / "notes.stl").write_text("x" * 2000)  # its first 84 bytes read as a huge triangle count
+    line = one_line_error(meshmark_cli("meshmark info notes.stl", work))
+    assert "truncated or not an STL file" in line and "max_faces" not in line

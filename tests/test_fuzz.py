@@ -598,7 +598,10 @@ NASTIES: list[tuple[str, bytes, type, str]] = [
     ("obj-junk-index.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n", MeshFormatError, "not an integer"),
     ("obj-nan.obj", b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", InvalidMeshError, "NaN"),
     ("obj-no-vertices.obj", b"# nothing\nf 1 2 3\n", MeshFormatError, "no vertex"),
+    # a plain file's size refutes its header before any limit; compressed, only the limit can
     ("binary-claims-4e9.stl", b"\0" * 80 + struct.pack("<I", 2**32 - 1) + b"\0" * 50,
+     MeshFormatError, "truncated or not an STL file"),
+    ("binary-claims-4e9.stl.gz", gzip.compress(b"\0" * 80 + struct.pack("<I", 2**32 - 1) + b"\0" * 50),
      MeshLimitError, "max_faces"),
     ("binary-truncated.stl", b"\0" * 80 + struct.pack("<I", 1000) + b"\0" * 50, MeshFormatError,
      "truncated"),

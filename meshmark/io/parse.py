@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidMeshError, MeshFormatError, MeshmarkError
-from ..limits import Limits, MeshLimitError
+from ..limits import Limits, MeshLimitError, raise_advice
 
 _COMMENT = re.compile(rb"#[^\r\n]*")
 
@@ -54,14 +54,14 @@ def _check_expansion(produced: int, stored: int, limits: Limits, what: str) -> N
     """Refuse a payload beyond ``max_bytes`` or expanding suspiciously (a gzip/zip bomb)."""
     if produced > limits.max_bytes:
         raise _FileProblem(
-            f"{what} more than max_bytes={limits.max_bytes:,} bytes; "
-            "pass a larger max_bytes if it really is a mesh", MeshLimitError,
+            f"{what} more than max_bytes={limits.max_bytes:,} bytes; if it really is a mesh, "
+            f"{raise_advice('max_bytes')}", MeshLimitError,
         )
     if produced > max(_RATIO_FLOOR, limits.max_gzip_ratio * stored):
         raise _FileProblem(
             f"{what} more than {limits.max_gzip_ratio:g} times its compressed size "
-            f"({stored:,} bytes): a decompression bomb? pass a larger max_gzip_ratio if "
-            "it really is a mesh", MeshLimitError,
+            f"({stored:,} bytes): a decompression bomb? If it really is a mesh, "
+            f"{raise_advice('max_gzip_ratio')}", MeshLimitError,
         )
 
 
@@ -92,8 +92,8 @@ def _check_count(count: int, limit: int, what: str, limit_name: str,
         raise _FileProblem(f"{source} a negative number of {what} ({count})")
     if count > limit:
         raise _FileProblem(
-            f"{source} {count:,} {what}, above {limit_name}={limit:,}; "
-            f"pass a larger {limit_name} if the file really is that big", MeshLimitError,
+            f"{source} {count:,} {what}, above {limit_name}={limit:,}; if the file really is that big, "
+            f"{raise_advice(limit_name)}", MeshLimitError,
         )
 
 

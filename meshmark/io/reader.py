@@ -16,7 +16,7 @@ from typing import BinaryIO
 import numpy as np
 
 from ..errors import ConfigError, InvalidMeshError, MeshFormatError, MeshmarkError
-from ..limits import Limits, MeshLimitError
+from ..limits import Limits, MeshLimitError, raise_advice
 from ..mesh import Mesh
 from .gltf import _parse_gltf
 from .npz import _parse_npz
@@ -199,7 +199,7 @@ def _open_input(path: Path, name: str, limits: Limits) -> tuple[BinaryIO, int]:
         if info.st_size > limits.max_bytes:
             raise MeshLimitError(
                 f"{name}: the file has {info.st_size:,} bytes, above max_bytes={limits.max_bytes:,}; "
-                "pass a larger max_bytes if it really is a mesh"
+                f"if it really is a mesh, {raise_advice('max_bytes')}"
             )
         if hasattr(os, "set_blocking"):
             os.set_blocking(fd, True)
@@ -382,10 +382,15 @@ def _read_stl(source: _Source) -> tuple[bytes, list[str]]:
         if exact:
             return source.prefix(expected), []
         return source.rest(_TextScreen("ASCII STL", source.limits.max_line_bytes)), []
+    # A plain file's size is known: a short one is not this STL, whatever its header's count.
+    if not source.gzipped and expected > source.size:
+        raise _FileProblem(
+            f"binary STL header says {n_binary:,} triangles ({expected:,} bytes) but the file has "
+            f"{source.size:,} bytes: truncated or not an STL file"
+        )
     _check_count(n_binary, source.limits.max_faces, "triangles", "max_faces",
                  "the binary STL header declares")
-    # A plain file's size is known: refuse a short one before reading it.
-    data = source.prefix(expected) if source.gzipped or expected <= source.size else b""
+    data = source.prefix(expected)
     if len(data) < expected:
         have = len(data) if source.gzipped else source.size
         raise _FileProblem(
