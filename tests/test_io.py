@@ -183,7 +183,7 @@ def test_binary_ply_stores_doubles_and_int32_faces(tmp_path):
 def test_lossy_saves_refuse_without_allow_lossy(tmp_path, filename, options):
     mesh = _awkward_mesh().with_vertices(_awkward_mesh().vertices * 1e-300 + 1.0)
     path = tmp_path / filename
-    with pytest.raises(MeshFormatError, match="watermark") as info:
+    with pytest.raises(MeshFormatError, match="stores float32 coordinates.*allow_lossy=True") as info:
         save(mesh, path, **options)
     assert str(path) in str(info.value)
     assert not path.exists()

@@ -220,9 +220,10 @@ def check_target(
     if (fmt in _FLOAT32_FORMATS or float32) and not allow_lossy:
         why = _FLOAT32_FORMATS.get(fmt, "float32 PLY")
         raise MeshFormatError(
-            f"{name}: {why} stores float32 coordinates and would lose the watermark "
-            "(relative changes ~1e-6); save as .ply (double), .off, .obj or .npz, or allow it: "
-            "allow_lossy=True (--allow-lossy on the command line)"
+            f"{name}: {why} stores float32 coordinates, rounding each by up to 6e-8 of it: the file "
+            "would not be the marked mesh (the mark, moves of 1e-6 to 1e-4 of the radius, survives "
+            "that); save as .ply (double), .off, .obj or .npz, or allow it: allow_lossy=True "
+            "(--allow-lossy on the command line)"
         )
     return fmt, gzipped
 

@@ -456,7 +456,7 @@ class ChoVariance(ChoScheme):
 
     reference = 1.0 / 3.0
     PARAMETERS = cho_parameters(1.0)
-    COSTS = "SNR about 63 dB on the Bunny (README, Which scheme)"
+    COSTS = "SNR about 77 dB on the Bunny at the default alpha 0.05, 63 dB at 0.3 (the comparison's setting)"
 
     def _to_unit(self, unit: np.ndarray) -> np.ndarray:
         return 2.0 * unit - 1.0
