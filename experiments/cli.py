@@ -52,9 +52,9 @@ from .cli_tools import (
 
 
 def cmd_embed(args: argparse.Namespace) -> int:
-    from meshmark.errors import EmbedVerificationError
+    from meshmark.errors import DegenerateFrameError, EmbedVerificationError, InsufficientVerticesError
     from meshmark.io import check_target
-    from meshmark.keys import canonical_key, key_fingerprint, weak_key_warning
+    from meshmark.keys import Key, canonical_key, key_fingerprint, weak_key_warning
     from meshmark.schemes import DEFAULT_P_FA
     from meshmark.search import plain_key_note
 
@@ -65,13 +65,21 @@ def cmd_embed(args: argparse.Namespace) -> int:
     check_target(args.output, allow_lossy=args.allow_lossy)  # before any work
     mesh = _load_mesh(args.input, args)
     secret = canonical_key(key)
-    marked, report = scheme.embed(mesh, secret)
+    # a key file fixes the parameters that the advice of these errors names
+    hint = (f" (the key file sets the parameters: give new ones to meshmark keygen NEWKEY --scheme "
+            f"{scheme.name} --param NAME=VALUE)") if isinstance(key, Key) and key.settings else ""
+    try:
+        marked, report = scheme.embed(mesh, secret)
+    except (DegenerateFrameError, InsufficientVerticesError) as exc:
+        if not hint:
+            raise
+        raise type(exc)(f"{exc}{hint}") from None
 
     def verify(stored) -> None:
         try:
             scheme.verify(stored, secret, report, allow_weak=args.allow_weak)
         except EmbedVerificationError as exc:
-            message = f"{args.output} was not written: {exc}"
+            message = f"{args.output} was not written: {exc}{hint}"
             raise EmbedVerificationError(message, exc.report, exc.result) from None
 
     written: dict = {}

@@ -189,6 +189,10 @@ def _save_verified(marked, path: str, verify: Callable[[Any], None], allow_lossy
 def _written_lines(source: str, written: dict) -> list[str]:
     """What passed through from the input file, and what became of its normals."""
     lines = [f"kept from {source}: {'; '.join(written['kept'])}"] if written.get("kept") else []
+    if written.get("unreferenced"):
+        count = written["unreferenced"]
+        lines.append(f"also written as read: {count:,} {'vertex' if count == 1 else 'vertices'} of {source} "
+                     "that no face uses (not part of the mesh)")
     if written.get("normals") == "turned":
         lines.append(f"normals: {written['normals_turned']} turned with the surface where it moved, the "
                      "others as read (--keep-normals writes all as read)")

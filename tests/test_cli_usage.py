@@ -118,3 +118,24 @@ def test_limit_messages_name_the_option_and_a_text_file_is_no_stl(work):
     (work / "notes.stl").write_text("x" * 2000)  # its first 84 bytes read as a huge triangle count
     line = one_line_error(meshmark_cli("meshmark info notes.stl", work))
     assert "truncated or not an STL file" in line and "max_faces" not in line
+
+
+def test_embed_counts_the_unreferenced_vertices_it_writes_back(work):
+    mesh = data.load("bunny-small")
+    lines = ["OFF", f"{mesh.n_vertices + 1} {mesh.n_faces} 0"]
+    lines += [" ".join(repr(float(c)) for c in v) for v in mesh.vertices] + ["9 9 9"]
+    lines += [f"3 {a} {b} {c}" for a, b, c in mesh.faces]
+    (work / "spare.off").write_text("\n".join(lines) + "\n")
+    out = meshmark_cli("meshmark embed spare.off spare-marked.off --key-file plain.key", work)
+    assert out.returncode == 0, out.stderr
+    assert f"({mesh.n_vertices} vertices" in out.stdout
+    assert "also written as read: 1 vertex of spare.off that no face uses" in out.stdout
+    assert meshmark.load(work / "spare-marked.off").source.positions.shape[0] == mesh.n_vertices + 1
+
+
+def test_advice_on_a_key_files_parameters_points_to_keygen(work):
+    assert meshmark_cli("meshmark keygen spoa.key --scheme spoa", work).returncode == 0
+    line = one_line_error(meshmark_cli("meshmark embed sphere s.ply --key-file spoa.key", work))
+    assert "lower min_eigengap" in line and "give new ones to meshmark keygen NEWKEY --scheme spoa" in line
+    line = one_line_error(meshmark_cli("meshmark embed sphere s.ply --key-file plain.key", work))
+    assert "lower min_eigengap" in line and "keygen" not in line

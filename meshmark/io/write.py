@@ -73,7 +73,8 @@ def save(
         or written as read.
     details : dict, optional
         Filled with what was written: ``kept`` (what passed through from the source file, in
-        words), ``normals`` (``"turned"``, ``"kept"`` or ``"none"``) and ``normals_turned``.
+        words), ``normals`` (``"turned"``, ``"kept"`` or ``"none"``), ``normals_turned`` and
+        ``unreferenced`` (vertices of the source file that no face uses, written back as read).
 
     Returns
     -------
@@ -125,7 +126,7 @@ def save(
             )
 
     source = mesh.source
-    info: dict = {"kept": [], "normals": "none", "normals_turned": 0}
+    info: dict = {"kept": [], "normals": "none", "normals_turned": 0, "unreferenced": 0}
     if source is not None:
         same = source.format == fmt and source.same_faces(mesh.faces)
         if same and fmt == ".ply" and binary is not None and binary != source.layout.binary:
@@ -133,7 +134,8 @@ def save(
         if same:
             content, turned = _write_source(source, mesh.vertices, mesh.faces, normals, float32)
             info = {"kept": list(source.kept), "normals": "none" if not source.normals else
-                    "turned" if normals == "recompute" else "kept", "normals_turned": turned}
+                    "turned" if normals == "recompute" else "kept", "normals_turned": turned,
+                    "unreferenced": int(source.positions.shape[0] - source.rows.shape[0])}
             if details is not None:
                 details.update(info)
             try:
