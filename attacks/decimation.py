@@ -258,7 +258,8 @@ def simplify(
         backend, preserve_boundary, preserve_topology, optimal_placement, aggressiveness
     )
     return _search(mesh, level, backend, tolerance,
-                   lambda target: _decimate(mesh.vertices, mesh.faces, target, backend, options))
+                   lambda target: _decimate(mesh.vertices, mesh.faces, target, backend, options),
+                   preserve_boundary)
 
 
 def _target_vertices(mesh: Mesh, level: float) -> int:
@@ -271,7 +272,8 @@ def _first_face_target(mesh: Mesh, target_vertices: int) -> tuple[float, int]:
     return faces_per_vertex, int(np.clip(round(target_vertices * faces_per_vertex), 1, mesh.n_faces))
 
 
-def _search(mesh: Mesh, level: float, backend: str, tolerance: float, decimate) -> RawResult:
+def _search(mesh: Mesh, level: float, backend: str, tolerance: float, decimate,
+            preserve_boundary: bool) -> RawResult:
     """The decimation whose vertex count is nearest ``level``'s, by secant steps on the face
     target (see the module docstring); ``decimate(target_faces)`` decimates the mesh."""
     n_in, m_in = mesh.n_vertices, mesh.n_faces
@@ -323,10 +325,10 @@ def _search(mesh: Mesh, level: float, backend: str, tolerance: float, decimate) 
     reached = 1.0 - out_v.shape[0] / n_in
     if abs(reached - level) > tolerance:
         raise AttackFailedError(
-            f"attack 'simplify' ({backend}) on {mesh.name}: reached a vertex share of "
-            f"{reached:.4f} removed after {len(tried)} decimations, more than "
-            f"{tolerance:g} from the {level:g} asked; try the other backend or "
-            "preserve_boundary=False"
+            f"attack 'simplify' ({backend}) on {mesh.name} ({n_in:,} vertices): reached a vertex "
+            f"share of {reached:.4f} removed after {len(tried)} decimations, more than "
+            f"{tolerance:g} from the {level:g} asked; try the other backend"
+            + (" or preserve_boundary=False" if preserve_boundary else "")
         )
     return out_v, out_f, {
         **base_facts,
@@ -361,4 +363,5 @@ def simplify_levels(mesh: Mesh, levels: list[float], *, seeds: list[int], **para
         if replay.exact:
             def decimate(target: int) -> tuple[np.ndarray, np.ndarray]:
                 return replay.at(target) if target >= replay.target else direct(target)
-    return [_search(mesh, level, backend, tolerance, decimate) for level in levels]
+    boundary = params["preserve_boundary"]
+    return [_search(mesh, level, backend, tolerance, decimate, boundary) for level in levels]
