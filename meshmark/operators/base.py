@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, InvalidMeshError
 from ..params import Param, with_defaults
 from ..registry import class_registrar
 from ..rows import norms
@@ -121,6 +121,10 @@ def build_operator(name: str, vertices: np.ndarray, faces: np.ndarray, **params)
         _load_builtin(_BUILTIN_MODULES[name])
     if name not in _OPERATORS:
         raise ConfigError(f"unknown operator {name!r}; choose one of {', '.join(operator_choices())}")
+    if getattr(_OPERATORS[name], "needs_faces", True) and len(faces) == 0:
+        raise InvalidMeshError(f"operator {name!r} reads each vertex's neighbours from the triangles, and "
+                               "this mesh has no faces (a point cloud); use operator=knn, or give a mesh "
+                               "with faces")
     try:
         return _OPERATORS[name](np.asarray(vertices, np.float64), np.asarray(faces), **params)
     except TypeError as exc:
@@ -158,6 +162,8 @@ class NeighbourhoodOperator(ABC):
     #: False when ``H`` depends on the radii alone, so that :meth:`with_radii` takes
     #: ``points=None``
     uses_points: bool = True
+    #: whether the neighbourhoods come from the triangles (all but ``knn``)
+    needs_faces: bool = True
 
     #: True when ``H`` of a vertex reads only its ``support`` and not its own ``r`` (POA needs
     #: that); False for operators whose weights reach every vertex (``heat``)

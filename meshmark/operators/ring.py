@@ -173,6 +173,7 @@ class KnnOperator(NeighbourhoodOperator):
     Neighbours are found once, when the operator is built for a mesh (Sec. 2.6).
     """
 
+    needs_faces = False
     PARAMETERS = (param("k", "int", "how many of the nearest vertices (in space) have their r averaged",
                         low=1),)
 
