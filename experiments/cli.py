@@ -348,10 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--max-bytes", type=int, help="largest file accepted, bytes "
                        "(default from MESHMARK_MAX_BYTES, else 4 GiB)")
 
-    def param_arg(p, what):
+    def param_arg(p, what, examples="t_deg=1.4, operator_params.k=8, thresholds=0.2,0.3"):
         p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                       help=f"{what} parameter, repeatable (e.g. t_deg=1.4, operator_params.k=8, "
-                       "thresholds=0.2,0.3); see below")
+                       help=f"{what} parameter, repeatable (e.g. {examples}); see below")
 
     def settings_args(p, default: str):
         p.add_argument("--scheme", help=f"registered scheme (default: {default}); see below")
@@ -414,7 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="attack name, optionally with its level; repeat for a chain")
     p.add_argument("--level", help="level of a single --attack given without one")
     p.add_argument("--seed", type=int, default=0)
-    param_arg(p, "attack")
+    param_arg(p, "attack", "backend=pymeshlab for simplify, mode=amplitude for noise")
     p.add_argument("--json", action="store_true")
     output_args(p)
     limit_args(p)
@@ -508,8 +507,8 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as exc:
-        where = exc.filename or "meshmark"
-        print(f"meshmark: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"meshmark: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("meshmark: interrupted", file=sys.stderr)

@@ -53,6 +53,7 @@ from pydantic import (
 )
 
 from meshmark.errors import ConfigError, MeshmarkError
+from meshmark.params import did_you_mean
 
 from .plugins import import_plugins, resolve_plugin
 
@@ -236,6 +237,9 @@ def _pydantic_message(error: ValidationError) -> str:
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """The YAML mapping in ``path`` (``yaml.safe_load``), or a one-line ConfigError."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, not a config file; give the YAML file (e.g. "
+                          "configs/smoke.yaml)")
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
     try:
@@ -245,6 +249,8 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or type(exc).__name__
         raise _fail(path, f"invalid YAML{where}: {problem}") from None
+    if data is None:
+        raise _fail(path, "the config file is empty; see configs/smoke.yaml for one to start from")
     if not isinstance(data, dict):
         raise _fail(path, f"the config must be a YAML mapping, got {type(data).__name__}")
     return data
@@ -298,7 +304,8 @@ def resolve_attack(spec: AttackSpec) -> ResolvedAttack:
     names = list(registry.attack_names())
     if spec.name not in names:
         known = ", ".join(sorted(names))
-        raise ConfigError(f"unknown attack {spec.name!r}; choose one of {known}")
+        near = did_you_mean(spec.name, names)
+        raise ConfigError(f"unknown attack {spec.name!r}{near}; choose one of {known}")
     function = registry.get_attack(spec.name)
     info = getattr(function, "info", function)
     levels = list(spec.levels) if spec.levels is not None else list(getattr(info, "levels", []))

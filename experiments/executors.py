@@ -272,7 +272,11 @@ def _dask(
 
     cluster = None
     if address:
-        client = distributed.Client(address)
+        try:
+            client = distributed.Client(address)
+        except OSError as exc:  # refused, timed out, unknown host
+            raise ConfigError(f"cannot reach the dask scheduler at {address} ({exc}); check the address, or "
+                              "start one: dask scheduler, then dask worker ADDRESS --nthreads 1") from None
     else:
         # the dashboard needs bokeh; without it, none rather than a warning from every run
         dashboard = "127.0.0.1:0" if importlib.util.find_spec("bokeh") is not None else None

@@ -542,8 +542,9 @@ def _run_locked(config_path, resolved: ResolvedConfig, kind: str, n_workers: int
         print(markdown)
         print(_timing_line(timing, parallel, kind))
         figure_dir = out / "figures"
-        print(f"results: {out} (table.md, trials.parquet, run.json); "
-              f"figures: {figure_dir} ({len(summary['files']['figures'])} files)")
+        drawn_text = (f"{figure_dir} ({len(summary['files']['figures'])} files)" if figures
+                      else f"not drawn (meshmark plot {out} draws them)")
+        print(f"results: {out} (table.md, trials.parquet, run.json); figures: {drawn_text}")
         if summary["n_tasks_skipped"]:
             print(f"resumed: {summary['n_tasks_skipped']} of {len(tasks)} tasks were already done")
         if ignored:

@@ -60,6 +60,8 @@ class RunLock:
         self.held = False
 
     def acquire(self) -> None:
+        if self.path.parent.exists() and not self.path.parent.is_dir():
+            raise ConfigError(f"{self.path.parent}: is a file, not a results directory; give another --out")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         me = {"pid": os.getpid(), "host": socket.gethostname(), "started": _now()}
         for _ in range(3):

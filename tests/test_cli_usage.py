@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from as_typed import meshmark_cli, one_line_error
 
@@ -139,3 +140,56 @@ def test_advice_on_a_key_files_parameters_points_to_keygen(work):
     assert "lower min_eigengap" in line and "give new ones to meshmark keygen NEWKEY --scheme spoa" in line
     line = one_line_error(meshmark_cli("meshmark embed sphere s.ply --key-file plain.key", work))
     assert "lower min_eigengap" in line and "keygen" not in line
+
+
+@pytest.fixture(scope="module")
+def triangle(work) -> str:
+    (work / "tri.off").write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+    return "tri.off"
+
+
+def test_attack_messages_blame_the_attack_not_the_input(work, triangle):
+    line = one_line_error(meshmark_cli(f"meshmark attack {triangle} o.off --attack crop:0.5", work))
+    assert "attack crop:0.5 on tri.off (3 vertices) leaves no vertices; use a smaller level" in line
+    line = one_line_error(meshmark_cli(f"meshmark attack {triangle} o.off --attack simplify:0.9", work))
+    assert "try the other backend" in line and "preserve_boundary=False" not in line  # already its default
+    line = one_line_error(meshmark_cli(
+        f"meshmark attack {triangle} o.off --attack simplify:0.9 --param preserve_boundary=true", work))
+    assert "or preserve_boundary=False" in line
+
+
+def test_a_point_cloud_is_named_as_such(work):
+    mesh = data.load("spot")
+    meshmark.save(meshmark.Mesh(mesh.vertices, np.zeros((0, 3), np.int64)), work / "cloud.ply")
+    line = one_line_error(meshmark_cli("meshmark embed cloud.ply c.ply --key-file plain.key", work))
+    assert "has no faces (a point cloud); use operator=knn" in line
+    out = meshmark_cli("meshmark embed cloud.ply c.ply --key-file plain.key --param operator=knn", work)
+    assert out.returncode == 0, out.stderr
+
+
+def test_an_attacked_file_keeps_what_the_attack_leaves_alone(work):
+    out = meshmark_cli("meshmark attack spot noisy.obj --attack noise:50", work)
+    assert out.returncode == 0, out.stderr
+    assert "kept from spot: texture coordinates" in out.stdout
+    source = data.path("spot").read_text().count("\nvt ")
+    assert source > 0 and (work / "noisy.obj").read_text().count("\nvt ") == source
+
+
+@pytest.mark.parametrize(("config", "out_dir", "expected"), [
+    ("configs", None, "is a directory, not a config file"),
+    ("empty.yaml", None, "the config file is empty"),
+    ("typo.yaml", None, "unknown attack 'simplfy' (did you mean simplify?)"),
+    ("ok.yaml", "plain.key", "plain.key: is a file, not a results directory"),
+])
+def test_run_refuses_what_is_not_a_config_or_a_directory(work, config, out_dir, expected):
+    (work / "configs").mkdir(exist_ok=True)
+    (work / "empty.yaml").write_text("")
+    body = ("name: x\nmeshes: [bunny-small]\nscheme: {name: spoa}\nkeys: {correct: 2, wrong: 2}\n"
+            "attacks:\n  - {name: %s, levels: [0.1]}\n")
+    (work / "typo.yaml").write_text(body % "simplfy")
+    (work / "ok.yaml").write_text(body % "simplify")
+    before = (work / "plain.key").read_bytes()
+    command = f"meshmark run {config}" + (f" --out {out_dir}" if out_dir else "")
+    line = one_line_error(meshmark_cli(command, work))
+    assert expected in line
+    assert (work / "plain.key").read_bytes() == before
