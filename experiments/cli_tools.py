@@ -170,6 +170,9 @@ def cmd_attack(args: argparse.Namespace) -> int:
     out, facts = attacks.apply_chain(mesh, steps, seed=args.seed)
     written: dict = {}
     warnings = save(out, args.output, allow_lossy=args.allow_lossy, details=written)
+    if mesh.source is not None and mesh.source.kept and out.source is None:
+        warnings.append(f"the attack changed the vertices or faces, so only positions and triangles are "
+                        f"written, not: {'; '.join(mesh.source.kept)}")
     payload = {"output": args.output, "facts": facts, "warnings": warnings, "written": written}
     lines = [f"wrote {args.output} ({out.n_vertices} vertices, {out.n_faces} faces)",
              *_written_lines(args.input, written)]

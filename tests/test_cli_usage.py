@@ -173,6 +173,10 @@ def test_an_attacked_file_keeps_what_the_attack_leaves_alone(work):
     assert "kept from spot: texture coordinates" in out.stdout
     source = data.path("spot").read_text().count("\nvt ")
     assert source > 0 and (work / "noisy.obj").read_text().count("\nvt ") == source
+    out = meshmark_cli("meshmark attack spot fewer.obj --attack simplify:0.3", work)
+    assert out.returncode == 0, out.stderr
+    assert ("warning: the attack changed the vertices or faces, so only positions and triangles are "
+            "written, not: texture coordinates") in out.stdout
 
 
 @pytest.mark.parametrize(("config", "out_dir", "expected"), [
