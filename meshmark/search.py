@@ -18,6 +18,7 @@ from .errors import ConfigError, MeshmarkError
 from .keys import DEFAULT_SCHEME, Key, KeyLike
 from .mesh import Mesh
 from .schemes import DetectionResult, Scheme, get_scheme, scheme_names
+from .schemes.base import check_detection_args
 
 #: the schemes a plain key is read with, in this order: every built-in scheme, the default first, then
 #: the decimation-robust mark, the paper's first scheme and the two noise-robust comparison schemes
@@ -76,8 +77,7 @@ def detect_any(
     >>> result.scheme, result.detected, result.details["searched"]
     ('spoa', True, ['spoa'])
     """
-    if not 0.0 < p_fa < 0.5:  # checked here: each scheme would be asked for p_fa / len(schemes)
-        raise ConfigError(f"p_fa must be in (0, 0.5), got {p_fa!r}")
+    check_detection_args(p_fa, n_reference)  # here: each scheme is asked for p_fa / len(schemes)
     names = list(dict.fromkeys(schemes))
     if not names:
         raise ConfigError("detect_any needs at least one scheme to try")

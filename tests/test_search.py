@@ -80,7 +80,7 @@ def test_a_named_scheme_a_parameter_or_a_key_with_settings_reads_one_scheme(robu
 
 
 def test_bad_settings_are_refused_before_any_detection(horse):
-    with pytest.raises(ConfigError, match="p_fa must be in"):
+    with pytest.raises(ConfigError, match="p_fa must be a number in"):
         meshmark.detect(horse, PLAIN, p_fa=0.9)  # 0.3 a scheme would be valid: the search's is not
     with pytest.raises(ConfigError, match="unknown scheme 'spoa-robusst'"):
         detect_any(horse, PLAIN, ("spoa", "spoa-robusst"), n_reference=32, p_fa=1e-6)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import numbers
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -58,6 +59,29 @@ def normal_sf(z: float) -> float:
     (0.5, True)
     """
     return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+#: the most reference keys a detection scores (each costs about a key's detection)
+MAX_N_REFERENCE = 100_000
+
+
+def check_detection_args(p_fa: Any, n_reference: Any) -> None:
+    """Raise :class:`ConfigError` unless ``p_fa`` is a number in (0, 0.5) and ``n_reference`` an
+    integer in [16, :data:`MAX_N_REFERENCE`].
+
+    >>> check_detection_args(1e-300, 16)
+    >>> check_detection_args("1e-6", 64)
+    Traceback (most recent call last):
+    ...
+    meshmark.errors.ConfigError: p_fa must be a number in (0, 0.5), got '1e-6'
+    """
+    number = isinstance(p_fa, numbers.Real) and not isinstance(p_fa, bool)
+    if not (number and 0.0 < float(p_fa) < 0.5):
+        raise ConfigError(f"p_fa must be a number in (0, 0.5), got {p_fa!r}")
+    integer = isinstance(n_reference, numbers.Integral) and not isinstance(n_reference, bool)
+    if not (integer and 16 <= int(n_reference) <= MAX_N_REFERENCE):
+        raise ConfigError(f"n_reference must be an integer from 16 to {MAX_N_REFERENCE:,}, got "
+                          f"{n_reference!r}")
 
 
 def normal_quantile(p: float) -> float:
@@ -434,10 +458,7 @@ tails (d_r beyond b·σ), so there is nothing to move; use a smaller b (default 
         >>> [r.detected for r in spoa.detect_many(marked, ["alice-0123456789", "bob-0123456789"])]
         [True, False]
         """
-        if not 0.0 < p_fa < 0.5:
-            raise ConfigError(f"p_fa must be in (0, 0.5), got {p_fa!r}")
-        if n_reference < 16:
-            raise ConfigError(f"n_reference must be at least 16, got {n_reference!r}")
+        check_detection_args(p_fa, n_reference)
         claimed = [canonical_key(key) for key in keys]
         if not claimed:
             return []
@@ -455,7 +476,7 @@ tails (d_r beyond b·σ), so there is nothing to move; use a smaller b (default 
                 "mesh (too few usable vertices for the scheme's parameters)"
             )
         mean, std = float(null.mean()), float(null.std(ddof=1))
-        threshold = normal_quantile(1.0 - p_fa)
+        threshold = -normal_quantile(p_fa)  # Φ⁻¹(1 − p_fa), exact where 1 − p_fa rounds to 1
         details = self.info(prepared)
         results = []
         for i, own in enumerate(own_all):

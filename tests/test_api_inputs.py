@@ -1,0 +1,74 @@
+"""The library as its users call it: arguments of the wrong type or range get a precise error,
+and what a mesh is made from cannot change it afterwards."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import meshmark
+from meshmark import Mesh, data
+from meshmark.errors import ConfigError, InvalidMeshError
+
+KEY = "api-inputs-0123456789"
+
+
+@pytest.fixture(scope="module")
+def marked():
+    mesh, _ = meshmark.embed(data.load("bunny-small"), KEY, scheme="spoa")
+    return mesh
+
+
+def test_a_tiny_p_fa_is_a_threshold_not_a_crash(marked):
+    result = meshmark.detect(marked, KEY, scheme="spoa", p_fa=1e-300)
+    assert result.threshold == pytest.approx(37.047, abs=1e-3)  # -Φ⁻¹(1e-300), where 1 - 1e-300 == 1
+    assert meshmark.detect(marked, KEY, scheme="spoa", n_reference=np.int64(32)).detected
+
+
+@pytest.mark.parametrize(("option", "value", "expected"), [
+    ("p_fa", "1e-6", "p_fa must be a number in (0, 0.5), got '1e-6'"),
+    ("p_fa", 0.7, "p_fa must be a number in (0, 0.5), got 0.7"),
+    ("n_reference", "64", "n_reference must be an integer from 16 to 100,000, got '64'"),
+    ("n_reference", 20.5, "got 20.5"),
+    ("n_reference", 10**9, "got 1000000000"),
+])
+def test_detection_arguments_are_checked(marked, option, value, expected):
+    with pytest.raises(ConfigError, match=expected.replace("(", r"\(").replace(")", r"\)")):
+        meshmark.detect(marked, KEY, scheme="spoa", **{option: value})
+
+
+@pytest.mark.parametrize(("vertices", "faces", "expected"), [
+    ("bunny", [[0, 1, 2]], "vertices must be real numbers, got an array of <U5"),
+    ([[0, 0, 0], [1, 0], [0, 1, 0]], [[0, 1, 2]], "vertices must be an array of numbers"),
+    (np.eye(3) + 0j, [[0, 1, 2]], "vertices must be real numbers, got an array of complex128"),
+    (np.eye(3), np.array([[True, False, True]]), "faces must be real numbers, got an array of bool"),
+    (np.eye(3), [[0, 1, 1e30]], r"got \[0, 1, 1e\+30\]"),
+    (np.eye(3), np.array([[0, 1, 2**63]], np.uint64), r"got \[0, 1, 9.223372036854776e\+18\]"),
+])
+def test_mesh_arrays_of_the_wrong_kind_are_named(vertices, faces, expected):
+    with pytest.raises(InvalidMeshError, match=expected):
+        Mesh(vertices, faces)
+
+
+def test_a_mesh_keeps_its_own_copy_of_the_arrays():
+    original = data.load("bunny-small")
+    V, F = original.vertices.copy(), original.faces.copy()
+    mesh = Mesh(V, F)
+    scheme = meshmark.get_scheme("spoa-robust")
+    first, _ = scheme.embed(mesh, KEY)
+    V[:] *= 2.0  # the caller's array, not the mesh's
+    F[:] = 0
+    again, _ = scheme.embed(mesh, KEY)
+    assert np.array_equal(first.vertices, again.vertices)
+    assert np.array_equal(mesh.vertices, original.vertices) and np.array_equal(mesh.faces, original.faces)
+
+
+def test_a_registered_name_is_not_taken_over():
+    from meshmark.schemes import register_scheme
+    from meshmark.schemes.spoa import SPOA
+
+    with pytest.raises(ValueError, match="'spoa' is registered already, by meshmark.schemes.spoa.SPOA"):
+        @register_scheme("spoa")
+        class Mine(SPOA):
+            pass
+    assert meshmark.get_scheme("spoa").__class__ is SPOA
