@@ -26,6 +26,9 @@ class Mesh:
     ----------
     vertices : (n, 3) float64 array
     faces : (m, 3) int64 array of vertex indices (may be empty for a point cloud)
+        Both are copied: later changes to the arrays given do not reach the mesh.  Do not change
+        the mesh's own arrays in place (make a new mesh, e.g. :meth:`with_vertices`): schemes keep
+        per-mesh structures built from them.
     name : str
         Where the mesh came from (a path or a shipped name); used in messages.
     notes : tuple of str
@@ -170,6 +173,18 @@ def require_mesh(mesh: Any, what: str) -> Mesh:
                            "meshmark.Mesh(vertices, faces) or meshmark.load(path)")
 
 
+def _numbers(values: Any, what: str, kinds: str, name: str) -> np.ndarray:
+    """``values`` as a numpy array of real numbers (a numpy kind in ``kinds``), or the error."""
+    try:
+        array = np.asarray(values)
+    except (ValueError, TypeError) as exc:  # ragged lists, objects numpy cannot stack
+        raise InvalidMeshError(f"{name}: {what} must be an array of numbers ({exc})") from None
+    if array.size and array.dtype.kind not in kinds:
+        raise InvalidMeshError(f"{name}: {what} must be real numbers, got an array of {array.dtype} "
+                               f"({np.ravel(array)[0]!r}, ...)")
+    return array
+
+
 def validate_arrays(vertices, faces, name: str = "<array>") -> tuple[np.ndarray, np.ndarray]:
     """Check and convert mesh arrays; raise :class:`InvalidMeshError` with a clear message.
 
@@ -179,18 +194,21 @@ def validate_arrays(vertices, faces, name: str = "<array>") -> tuple[np.ndarray,
     >>> V.dtype, F.dtype
     (dtype('float64'), dtype('int64'))
     """
-    V = np.ascontiguousarray(vertices, dtype=np.float64)
+    V = _numbers(vertices, "vertices", "iuf", name)
     if V.ndim != 2 or V.shape[1] != 3:
         raise InvalidMeshError(f"{name}: vertices must be an (n, 3) array, got shape {V.shape}")
     if V.shape[0] == 0:
         raise InvalidMeshError(f"{name}: the mesh has no vertices")
+    # a copy of its own: the caller's array may change later, the mesh (and the schemes' per-mesh
+    # caches built on it) must not (not read-only: numba and fast-simplification take writable arrays)
+    V = np.array(V, dtype=np.float64, order="C")
     if not np.isfinite(V).all():  # the flat test is ~10x faster than per row on (n, 3)
         bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
         raise InvalidMeshError(
             f"{name}: {bad.size} vertices have NaN or infinite coordinates "
             f"(first: vertex {bad[0]}); repair the file before watermarking"
         )
-    F = np.asarray(faces)
+    F = _numbers(faces, "faces", "iuf", name)
     if F.size == 0:
         F = np.zeros((0, 3), dtype=np.int64)
     if F.ndim != 2:
@@ -203,11 +221,12 @@ def validate_arrays(vertices, faces, name: str = "<array>") -> tuple[np.ndarray,
     if not np.issubdtype(F.dtype, np.integer):
         if not np.all(np.isfinite(F)) or not np.all(np.equal(np.mod(F, 1), 0)):
             raise InvalidMeshError(f"{name}: face indices must be integers")
-    F = np.ascontiguousarray(F, dtype=np.int64)
-    if F.size and (F.min() < 0 or F.max() >= V.shape[0]):
+    if F.size and (F.min() < 0 or F.max() >= V.shape[0]):  # before the cast, which would wrap
         bad = int(np.flatnonzero((F < 0).any(axis=1) | (F >= V.shape[0]).any(axis=1))[0])
+        shown = [int(i) if float(i).is_integer() and abs(i) < 2**63 else float(i) for i in F[bad]]
         raise InvalidMeshError(
             f"{name}: face {bad} has a vertex index out of range "
-            f"(valid 0..{V.shape[0] - 1}, got {F[bad].tolist()})"
+            f"(valid 0..{V.shape[0] - 1}, got {shown})"
         )
+    F = np.array(F, dtype=np.int64, order="C")
     return V, F
