@@ -48,3 +48,9 @@ def import_plugins(modules: list[str], path: Path | str = "<config>") -> None:
                 raise
         except (ImportError, OSError) as exc:
             raise ConfigError(f"{path}: plugins: cannot import {module!r} ({exc})") from None
+        except SyntaxError as exc:
+            raise ConfigError(f"{path}: plugins: {module!r} has a syntax error at line {exc.lineno}: "
+                              f"{exc.msg}") from None
+        except Exception as exc:  # noqa: BLE001 - a plugin's own error, reported as the plugin's
+            raise ConfigError(f"{path}: plugins: importing {module!r} raised {type(exc).__name__}: "
+                              f"{exc}") from None
