@@ -1,4 +1,4 @@
-"""Experiment configuration: YAML read with ``yaml.safe_load``, validated with pydantic.
+"""Experiment configuration: YAML read safely (``yaml.SafeLoader``), validated with pydantic.
 
 Everything a run needs is checked before any work starts — field names and types, that
 every mesh exists and loads as a valid mesh, that every scheme can be built with its parameters
@@ -54,6 +54,7 @@ from pydantic import (
 
 from meshmark.errors import ConfigError, MeshmarkError
 from meshmark.params import did_you_mean
+from meshmark.schemes.base import MAX_N_REFERENCE
 
 from .plugins import import_plugins, resolve_plugin
 
@@ -123,9 +124,10 @@ class ExecutorSpec(_Strict):
 
 
 class DetectorSpec(_Strict):
-    n_reference: int = Field(64, ge=0, description="reference keys of the z-score (0: none)")
+    n_reference: int = Field(64, ge=0, le=MAX_N_REFERENCE,
+                             description="reference keys of the z-score (0: none, else at least 16)")
     p_fa: float = Field(
-        1e-6, gt=0.0, lt=1.0,
+        1e-6, gt=0.0, lt=0.5,
         description="false-alarm rate of the trials' decision (column detected): z > Φ⁻¹(1 − p_fa), "
         "the rule of meshmark.detect with the scheme named",
     )
@@ -234,8 +236,45 @@ def _pydantic_message(error: ValidationError) -> str:
     return "; ".join(parts)
 
 
+class _ConfigLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that reads ``6e-1`` as a number, as YAML 1.2 and the command line do
+    (YAML 1.1 needs a dot: ``6.0e-1``), and refuses a key given twice in one mapping (YAML
+    would keep the last silently)."""
+
+
+_ConfigLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != "tag:yaml.org,2002:float"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_ConfigLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                  |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+                  |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                  |[-+]?\.(?:inf|Inf|INF)
+                  |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."),
+)
+
+
+def _unique_mapping(loader: _ConfigLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"the key {key!r} is given twice (lines {seen[key] + 1} and "
+                f"{key_node.start_mark.line + 1}); give it once", key_node.start_mark)
+        seen[key] = key_node.start_mark.line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_ConfigLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """The YAML mapping in ``path`` (``yaml.safe_load``), or a one-line ConfigError."""
+    """The YAML mapping in ``path`` (read as YAML 1.2 reads numbers, a repeated key refused), or a
+    one-line ConfigError."""
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{path}: is a directory, not a config file; give the YAML file (e.g. "
@@ -243,7 +282,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_ConfigLoader)  # noqa: S506 - safe
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -197,3 +197,33 @@ def test_run_refuses_what_is_not_a_config_or_a_directory(work, config, out_dir, 
     line = one_line_error(meshmark_cli(command, work))
     assert expected in line
     assert (work / "plain.key").read_bytes() == before
+
+
+@pytest.mark.parametrize(("plugin", "expected"), [
+    ("raise RuntimeError('boom')\n", "plugins: importing '{path}' raised RuntimeError: boom"),
+    ("def f(:\n", "plugins: '{path}' has a syntax error at line 1"),
+])
+def test_a_plugin_that_fails_to_import_is_one_line(work, plugin, expected):
+    path = work / "bad_plugin.py"
+    path.write_text(plugin)
+    (work / "plugin.yaml").write_text(
+        "name: p\nmeshes: [bunny-small]\nscheme: {name: spoa}\nkeys: {correct: 2, wrong: 2}\n"
+        f"attacks:\n  - {{name: none}}\nplugins: [{path}]\n")
+    line = one_line_error(meshmark_cli("meshmark run plugin.yaml --no-figures", work))
+    assert expected.format(path=path) in line
+
+
+def test_config_numbers_read_as_yaml_1_2_and_a_repeated_key_is_refused(work):
+    from experiments.config import read_yaml, resolve_config
+
+    (work / "numbers.yaml").write_text(
+        "name: n\nmeshes: [bunny-small]\nscheme: {name: spoa, b: 6e-1}\nkeys: {correct: 2, wrong: 2}\n"
+        "attacks:\n  - {name: noise, levels: [4e1]}\ndetector: {p_fa: 1e-6}\n")
+    assert resolve_config(work / "numbers.yaml").config.scheme.model_dump()["b"] == 0.6
+    assert read_yaml(work / "numbers.yaml")["attacks"][0]["levels"] == [40.0]
+    (work / "twice.yaml").write_text("name: a\nkeys: {correct: 2}\nname: b\n")
+    with pytest.raises(meshmark.ConfigError, match=r"the key 'name' is given twice \(lines 1 and 3\)"):
+        read_yaml(work / "twice.yaml")
+    (work / "pfa.yaml").write_text((work / "numbers.yaml").read_text().replace("1e-6", "0.7"))
+    with pytest.raises(meshmark.ConfigError, match="p_fa"):
+        resolve_config(work / "pfa.yaml")
