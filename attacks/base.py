@@ -486,9 +486,11 @@ def _normalise_step(step: ChainStep) -> tuple[str, Level, dict[str, Any]]:
     if isinstance(step, str):
         name, level = parse_attack_spec(step)
         return name, level, {}
-    if isinstance(step, Sequence) and len(step) in (2, 3):
+    if isinstance(step, Sequence) and len(step) in (2, 3) and isinstance(step[0], str):
+        if len(step) == 3 and not isinstance(step[2], dict):
+            raise ConfigError(f"chain step {step!r}: its params must be a dict, got {type(step[2]).__name__}")
         params = dict(step[2]) if len(step) == 3 else {}
-        return str(step[0]), step[1], params
+        return step[0], step[1], params
     raise ConfigError(
         f"chain step {step!r} is not 'name:level', (name, level) or (name, level, params)"
     )
@@ -520,6 +522,10 @@ def apply_chain(
     >>> [f["attack"] for f in facts], round(facts[0]["snr_db"], 6)
     (['noise', 'quantize'], 40.0)
     """
+    if isinstance(steps, str) or (isinstance(steps, tuple) and steps and isinstance(steps[0], str)):
+        steps = [steps]  # one step given alone: "noise:40" or ("noise", 40)
+    if not isinstance(steps, Iterable):
+        raise ConfigError(f"apply_chain needs a list of steps, got {type(steps).__name__}")
     normalised = [_normalise_step(step) for step in steps]
     for name, level, params in normalised:  # fail before any work is done
         info = attack_info(name)
