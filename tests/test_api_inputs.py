@@ -72,3 +72,30 @@ def test_a_registered_name_is_not_taken_over():
         class Mine(SPOA):
             pass
     assert meshmark.get_scheme("spoa").__class__ is SPOA
+
+
+def test_apply_chain_takes_one_step_alone_and_names_bad_steps():
+    import attacks
+
+    mesh = data.load("bunny-small")
+    assert attacks.apply_chain(mesh, "noise:40")[1][0]["attack"] == "noise"
+    assert attacks.apply_chain(mesh, ("noise", 40))[1][0]["level"] == 40
+    with pytest.raises(ConfigError, match="apply_chain needs a list of steps, got NoneType"):
+        attacks.apply_chain(mesh, None)
+    with pytest.raises(ConfigError, match="its params must be a dict, got list"):
+        attacks.apply_chain(mesh, [("noise", 40, ["mode"])])
+
+
+@pytest.mark.parametrize(("params", "expected"), [
+    ({"t_deg": 89}, "cuts θ into 2; use a smaller t_deg"),
+    ({"operator": "bezier", "operator_params": {"depth": 50}}, "check operator_params"),
+    ({"b": 100}, r"use a smaller b \(default 0.6\)"),
+])
+def test_spoa_advice_fits_what_went_wrong(params, expected):
+    with pytest.raises(meshmark.MeshmarkError, match=expected):
+        meshmark.embed(data.load("bunny-small"), KEY, scheme="spoa", **params)
+
+
+def test_spoa_robust_snr_is_a_positive_number_of_db():
+    with pytest.raises(ConfigError, match=r"snr_db = -5 is out of range; valid: a number in \(0, 400\]"):
+        meshmark.get_scheme("spoa-robust", snr_db=-5)

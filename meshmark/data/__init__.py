@@ -68,7 +68,7 @@ def path(name: str) -> Path:
     """
     if name not in SHIPPED:
         raise ConfigError(
-            f"unknown shipped mesh {name!r}; choose one of {', '.join(SHIPPED)} or give a file path"
+            f"unknown shipped mesh {name!r}; choose one of {', '.join(SHIPPED)} (meshmark.load reads a file)"
         )
     return Path(str(resources.files(__package__) / "meshes" / SHIPPED[name][0]))
 

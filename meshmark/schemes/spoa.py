@@ -152,9 +152,13 @@ class SPOA(Scheme):
 
     def nothing_embedded_reason(self, report: EmbedReport) -> str:
         if report.details.get("moved_per_pass", [None])[0] == 0:  # the first pass found no tail
-            default = self.parameter_specs()["b"].shown_default()
+            spec = self.parameter_specs()["b"]
+            if self._params["b"] == spec.default:  # the default reaches tails on any usable operator
+                return (f"no vertex is in the tails (d_r beyond b·σ, b = {show(self._params['b'])}), so "
+                        "there is nothing to move: the operator gives d_r at too few vertices; check "
+                        f"operator_params ({show(self._params['operator_params'])}), or use a smaller b")
             return (f"b = {show(self._params['b'])} leaves no vertex in the tails (d_r beyond b·σ), so there "
-                    f"is nothing to move; use a smaller b (default {default})")
+                    f"is nothing to move; use a smaller b (default {spec.shown_default()})")
         return super().nothing_embedded_reason(report)
 
     # ---- key -> intervals ------------------------------------------------------------
@@ -429,10 +433,14 @@ class SPOA(Scheme):
         p = self._params
         n_usable = int(np.isfinite(per_interval).sum())
         if n_usable < 4:
+            if per_interval.size < 4:  # too few intervals at all: the intervals are too long
+                advice = f"t_deg={p['t_deg']} cuts θ into {per_interval.size}; use a smaller t_deg"
+            else:
+                advice = (f"the mesh is too small for t_deg={p['t_deg']} (use a larger t_deg or a denser "
+                          "mesh)")
             raise InsufficientVerticesError(
                 f"{mesh.name}: only {n_usable} of {per_interval.size} SPOA intervals have "
-                f"{p['min_interval_vertices']} or more vertices; the mesh is too small for "
-                f"t_deg={p['t_deg']} (use a larger t_deg or a denser mesh)"
+                f"{p['min_interval_vertices']} or more vertices, and scoring needs 4; {advice}"
             )
         return {
             "intervals": int(per_interval.size),

@@ -247,7 +247,8 @@ class SpoaRobust(SPOA):
         Param("snr_db", "float", DEPENDS, "scale only: the SNR (eq 30) the strength is chosen for; spoa: "
               "the paper's spoa's SNR on this mesh with this key; spoa-mesh: its mean over keys; none: use "
               "strength",
-              unit="dB", also=(None, *SNR_MATCHES), default_text="'spoa' (none when strength is given)"),
+              unit="dB", low=0, high=400, open_low=True, also=(None, *SNR_MATCHES),
+              default_text="'spoa' (none when strength is given)"),
         Param("statistic", "str", DEPENDS, "what detection scores: tail (the paper's D_w, eq 26-27), "
               "tail-mean (its mean over thresholds), tail-contrast (less the opposite tails)",
               choices=STATISTICS, default_text="tail-contrast with embedding=scale, tail with cut"),
