@@ -180,7 +180,16 @@ def _save_verified(marked, path: str, verify: Callable[[Any], None], allow_lossy
     temporary = target.with_name(f".meshmark-{secrets.token_hex(6)}-{target.name}")
     try:
         warnings = save(marked, temporary, allow_lossy=True, **options)
-        verify(load(temporary))
+        try:
+            verify(load(temporary))
+        except MeshmarkError as exc:  # the file's own name, and what float32 did to this mesh
+            import numpy as np
+
+            rounding = float(np.abs(marked.vertices).max()) * 2.0**-24
+            message = str(exc).replace(str(temporary), path).replace(temporary.name, target.name)
+            raise type(exc)(f"{message} (float32 rounds this mesh's coordinates by up to {rounding:.2g}, "
+                            "their size times 6e-8: write a float64 format, or move the mesh near the "
+                            "origin first)") from None
         os.replace(temporary, target)
     finally:
         temporary.unlink(missing_ok=True)

@@ -107,16 +107,16 @@ def _levels(text: str) -> list[float]:
         levels = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise UsageError(f"--levels {text!r}: give comma-separated numbers, e.g. 0.1,0.3,0.5") from None
-    if not levels or not all(0.0 <= x < 1.0 for x in levels):
-        raise UsageError(f"--levels {text!r}: decimation levels are shares of vertices removed, in [0, 1)")
-    return levels
+    if not levels or not all(0.0 <= x <= 0.9 for x in levels):
+        raise UsageError(f"--levels {text!r}: decimation levels are shares of vertices removed, 0 to 0.9")
+    return list(dict.fromkeys(levels))  # a level given twice is measured once
 
 
 def cmd_drift(args: argparse.Namespace) -> int:
     from experiments.drift import drift_markdown, frame_drift
 
     levels = _levels(args.levels)
-    kinds = [k.strip() for k in args.frames.split(",") if k.strip()]
+    kinds = list(dict.fromkeys(k.strip() for k in args.frames.split(",") if k.strip()))
     tables = []
     for name in args.meshes:
         mesh = _load_mesh(name, args)

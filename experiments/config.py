@@ -122,6 +122,12 @@ class ExecutorSpec(_Strict):
     workers: int = Field(2, ge=1)
     address: StrictStr | None = None
 
+    @model_validator(mode="after")
+    def _address_is_dasks(self) -> ExecutorSpec:
+        if self.address is not None and self.kind != "dask":
+            raise ValueError(f"address applies to kind: dask, not kind: {self.kind}")
+        return self
+
 
 class DetectorSpec(_Strict):
     n_reference: int = Field(64, ge=0, le=MAX_N_REFERENCE,
@@ -306,12 +312,13 @@ def load_config(path: str | Path) -> ExperimentConfig:
 
 
 def resolve_mesh(spec: str, config_dir: Path) -> tuple[str, str]:
-    """(label, file path) of a shipped mesh name or a mesh file (relative to cwd or config)."""
+    """(label, file path) of a shipped mesh name or a mesh file (relative to the config, else to the
+    current directory: the config's own neighbours first, wherever the run is started)."""
     from meshmark import data
 
     if spec in data.names():
         return spec, str(data.path(spec))
-    for candidate in (Path(spec), config_dir / spec):
+    for candidate in (config_dir / spec, Path(spec)):
         if candidate.is_file():
             return candidate.stem, str(candidate.resolve())
     raise ConfigError(

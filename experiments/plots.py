@@ -425,6 +425,14 @@ def redraw(results_dir: str | Path, *, formats: Sequence[str] = FORMATS,
     path = results_dir / "trials.parquet"
     if not path.is_file():
         raise ConfigError(f"{results_dir}: no trials.parquet here; run the experiment first")
-    trials = pd.read_parquet(path)
+    try:
+        trials = pd.read_parquet(path)
+    except Exception as exc:  # noqa: BLE001 - pyarrow's errors have no common base
+        raise ConfigError(f"{path}: cannot read it ({type(exc).__name__}: {exc}); rerun the experiment "
+                          "to write it again") from None
+    missing = sorted({"mesh", "attack", "level", "key_kind", "ratio", "zscore"} - set(trials.columns))
+    if missing:
+        raise ConfigError(f"{path}: not a meshmark trials table (no column {', '.join(missing)}); rerun "
+                          "the experiment to write it again")
     return draw_all(trials, results_dir / "figures", formats=formats, composite=composite,
                     workers=min(2, os.cpu_count() or 1))

@@ -14,13 +14,13 @@ from meshmark.errors import ConfigError
 
 def resolve_plugin(spec: str, config_dir: Path) -> str:
     """A plugin entry as imported: a module name as given, a ``.py`` file as an absolute path
-    (found relative to the current directory, else to the config's)."""
+    (found relative to the config, else to the current directory)."""
     if not spec.endswith(".py"):
         return spec
-    for candidate in (Path(spec), config_dir / spec):
+    for candidate in (config_dir / spec, Path(spec)):
         if candidate.is_file():
             return str(candidate.resolve())
-    raise ConfigError(f"plugins: no such file {spec!r} (relative to the current directory or the config)")
+    raise ConfigError(f"plugins: no such file {spec!r} (relative to the config or the current directory)")
 
 
 def import_plugins(modules: list[str], path: Path | str = "<config>") -> None:

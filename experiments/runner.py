@@ -354,13 +354,28 @@ def run(
         n_workers = int(n_workers)
         if n_workers < 1:
             raise ConfigError(f"workers must be at least 1, got {n_workers}")
+        if address and kind != "dask":
+            raise ConfigError(f"--address applies to the dask executor, not {kind}; leave out one of them")
+        if kind == "serial" and workers is not None and workers != 1:
+            raise ConfigError(f"--workers {workers} with the serial executor, which runs in this process; "
+                              "use --executor local for worker processes")
         address = address or config.executor.address
         out = Path(out_dir) if out_dir is not None else _default_out_dir(config.name)
+        _check_results_directory(out)
         with RunLock(out):
             return _run_locked(config_path, resolved, kind, n_workers, address, out, pool, workers_stack,
                                started=started, started_at=started_at, keys=keys, workers=workers,
                                executor=executor, out_dir=out_dir, progress=progress, verbose=verbose,
                                figures=figures)
+
+
+def _check_results_directory(out: Path) -> None:
+    """Refuse an existing directory that holds files but no run's: its table.md, run.json and the
+    like would be overwritten."""
+    if out.is_dir() and any(out.iterdir()) and not any((out / name).exists() for name in
+                                                       ("shards", "run.json", "trials.parquet")):
+        raise ConfigError(f"{out}: holds files and is not a meshmark results directory; give a new or "
+                          "empty directory as --out")
 
 
 def _executor(config, executor: str | None, address: str | None, workers: int | None) -> tuple[str, Any]:

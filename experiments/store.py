@@ -133,8 +133,17 @@ def read_shard(path: Path) -> pd.DataFrame:
     return pq.ParquetFile(path).read().to_pandas()
 
 
+def _check_writable(path: Path) -> None:
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory; give a file name to write")
+    if not path.parent.is_dir():
+        raise ConfigError(f"{path}: the directory {str(path.parent)!r} does not exist; create it first")
+
+
 def write_atomic(frame: pd.DataFrame, path: Path, *, csv: bool = False) -> None:
     """Write a DataFrame to ``path`` through a temp file and ``os.replace``."""
+    path = Path(path)
+    _check_writable(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     if csv:
         frame.to_csv(tmp, index=False)
@@ -144,6 +153,8 @@ def write_atomic(frame: pd.DataFrame, path: Path, *, csv: bool = False) -> None:
 
 
 def write_text_atomic(text: str, path: Path) -> None:
+    path = Path(path)
+    _check_writable(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)

@@ -81,6 +81,8 @@ def _decision_columns(group: pd.DataFrame, by_kind: dict, empty: pd.DataFrame) -
     if "detected" not in group or "p_fa" not in group:
         return out
     out["p_fa"] = float(group["p_fa"].iloc[0])
+    if "zscore" in group and not np.isfinite(group["zscore"].to_numpy(dtype=float)).any():
+        return out  # no z-scores (detector: {n_reference: 0}): nothing was decided
     decided = by_kind.get("correct", empty)["detected"].to_numpy(dtype=bool)
     if decided.size:
         misses = int((~decided).sum())  # a key that could not be scored is not detected

@@ -147,7 +147,7 @@ def test_drift_measures_each_frame_and_writes_csv(capsys, tmp_path, small_off):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--levels", "0.5,1.5"], "in [0, 1)"),
+        (["--levels", "0.5,1.5"], "0 to 0.9"),
         (["--levels", "half"], "comma-separated numbers"),
         (["--frames", "vertex,solid"], "frame kinds must be some of"),
     ],

@@ -227,3 +227,69 @@ def test_config_numbers_read_as_yaml_1_2_and_a_repeated_key_is_refused(work):
     (work / "pfa.yaml").write_text((work / "numbers.yaml").read_text().replace("1e-6", "0.7"))
     with pytest.raises(meshmark.ConfigError, match="p_fa"):
         resolve_config(work / "pfa.yaml")
+
+
+def _tiny_config(work: Path, name: str, extra: str = "") -> str:
+    (work / name).write_text("name: tiny\nmeshes: [bunny-small]\nscheme: {name: spoa}\n"
+                             "keys: {correct: 2, wrong: 2}\nattacks:\n  - {name: none}\n"
+                             "executor: {kind: serial}\ndetector: {n_reference: 16}\n" + extra)
+    return name
+
+
+def test_a_mesh_file_is_found_beside_its_config_first(work, tmp_path, monkeypatch):
+    config_dir, elsewhere = tmp_path / "sub", tmp_path / "cwd"
+    config_dir.mkdir()
+    elsewhere.mkdir()
+    meshmark.save(data.load("bunny-small"), config_dir / "m.off")
+    meshmark.save(data.load("spot"), elsewhere / "m.off")
+    (config_dir / "c.yaml").write_text((work / _tiny_config(work, "tiny.yaml")).read_text().replace(
+        "[bunny-small]", "[m.off]"))
+    from experiments.config import resolve_config
+
+    monkeypatch.chdir(elsewhere)  # where another m.off is
+    assert resolve_config(Path("../sub/c.yaml")).mesh_paths == [str((config_dir / "m.off").resolve())]
+
+
+def test_run_out_and_executor_mistakes(work):
+    config = _tiny_config(work, "tiny.yaml")
+    (work / "notes").mkdir(exist_ok=True)
+    (work / "notes" / "table.md").write_text("mine\n")
+    line = one_line_error(meshmark_cli(f"meshmark run {config} --out notes", work))
+    assert "notes: holds files and is not a meshmark results directory" in line
+    assert (work / "notes" / "table.md").read_text() == "mine\n"
+    line = one_line_error(meshmark_cli(f"meshmark run {config} --executor serial --workers 5", work))
+    assert "--workers 5 with the serial executor" in line
+    line = one_line_error(meshmark_cli(f"meshmark run {config} --executor local --address tcp://h:1", work))
+    assert "--address applies to the dask executor, not local" in line
+
+
+def test_no_reference_keys_decide_nothing(work):
+    import pandas as pd
+
+    config = _tiny_config(work, "noref.yaml")
+    (work / config).write_text((work / config).read_text().replace("n_reference: 16", "n_reference: 0"))
+    out = meshmark_cli(f"meshmark run {config} --out noref --no-figures", work)
+    assert out.returncode == 0, out.stderr
+    table = pd.read_csv(work / "noref" / "table.csv")
+    assert table["pfr"].isna().all()
+
+
+def test_plot_and_drift_mistakes(work):
+    (work / "broken").mkdir(exist_ok=True)
+    (work / "broken" / "trials.parquet").write_bytes(b"not parquet")
+    line = one_line_error(meshmark_cli("meshmark plot broken", work))
+    assert "broken/trials.parquet: cannot read it" in line
+    out = meshmark_cli("meshmark drift bunny.off --levels 0.1,0.1 --frames vertex,vertex", work)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.count("| bunny.off | 10%") == 1
+    line = one_line_error(meshmark_cli("meshmark drift bunny.off --levels 0.1 --csv broken", work))
+    assert "broken: is a directory; give a file name to write" in line
+
+
+def test_a_lossy_file_that_loses_the_mark_names_the_file_and_the_rounding(work):
+    mesh = data.load("bunny-small")
+    meshmark.save(mesh.with_vertices(mesh.vertices + 1e6), work / "far.ply")
+    line = one_line_error(meshmark_cli("meshmark embed far.ply far.stl --key-file plain.key --allow-lossy",
+                                       work))
+    assert "far.stl was not written" in line and ".meshmark-" not in line
+    assert "float32 rounds this mesh's coordinates by up to 0.06" in line and not (work / "far.stl").exists()
