@@ -17,6 +17,8 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
+import numpy as np
+
 from . import data
 from .errors import (
     ConfigError,
@@ -90,6 +92,9 @@ def embed(
     (True, True)
     """
     require_mesh(mesh, "meshmark.embed")
+    for flag, value in (("verify", verify), ("allow_weak", allow_weak)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ConfigError(f"meshmark.embed: {flag} must be True or False, got {value!r}")
     weak = weak_key_warning(key)
     if weak:
         warnings.warn(weak, UserWarning, stacklevel=2)

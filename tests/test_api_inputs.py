@@ -99,3 +99,18 @@ def test_spoa_advice_fits_what_went_wrong(params, expected):
 def test_spoa_robust_snr_is_a_positive_number_of_db():
     with pytest.raises(ConfigError, match=r"snr_db = -5 is out of range; valid: a number in \(0, 400\]"):
         meshmark.get_scheme("spoa-robust", snr_db=-5)
+
+
+def test_a_scheme_called_directly_checks_its_mesh_too():
+    with pytest.raises(InvalidMeshError, match="SPOA.embed needs a meshmark Mesh, got NoneType"):
+        meshmark.get_scheme("spoa").embed(None, KEY)
+    with pytest.raises(InvalidMeshError, match="SPOA.prepare needs a meshmark Mesh, got ndarray"):
+        meshmark.get_scheme("spoa").detect(np.eye(3), KEY)
+
+
+def test_impossible_poa_marks_and_non_boolean_flags_fail_at_once():
+    mesh = data.load("bunny-small")
+    with pytest.raises(meshmark.InsufficientVerticesError, match="n_marks = 1,000,000 marks need as many"):
+        meshmark.embed(mesh, KEY, scheme="poa", n_marks=10**6)
+    with pytest.raises(ConfigError, match="verify must be True or False, got 'no'"):
+        meshmark.embed(mesh, KEY, verify="no")

@@ -205,6 +205,22 @@ class DetectionResult:
         return asdict(self)
 
 
+def _requiring_mesh(method: Callable, what: str) -> Callable:
+    import functools
+
+    from ..mesh import require_mesh
+
+    if getattr(method, "_requires_mesh", False):
+        return method
+
+    @functools.wraps(method)
+    def checked(self, mesh, *args, **kwargs):
+        return method(self, require_mesh(mesh, what), *args, **kwargs)
+
+    checked._requires_mesh = True  # type: ignore[attr-defined]
+    return checked
+
+
 class Scheme(ABC):
     """Base class of watermarking schemes.
 
@@ -231,6 +247,14 @@ class Scheme(ABC):
 
     #: a scheme's parameters as given (validated) in its constructor
     _params: dict
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Every scheme's own :meth:`embed` and :meth:`prepare` first check that they were given a
+        :class:`~meshmark.mesh.Mesh` (a plugin's too)."""
+        super().__init_subclass__(**kwargs)
+        for method in ("embed", "prepare"):
+            if method in cls.__dict__:
+                setattr(cls, method, _requiring_mesh(cls.__dict__[method], f"{cls.__name__}.{method}"))
 
     @classmethod
     def summary(cls) -> str:

@@ -254,7 +254,7 @@ class POA(Scheme):
         Param("max_passes", "int", 8, "fixed-point passes of re-embedding in the marked mesh's own frame",
               low=1),
         Param("draws_per_mark", "int", 20, "angles the key may draw per requested mark before giving up",
-              low=1),
+              low=1, high=10_000),
         FRAME,
         MIN_EIGENGAP,
     )
@@ -388,6 +388,10 @@ class POA(Scheme):
 
     def embed(self, mesh: Mesh, key: KeyLike) -> tuple[Mesh, EmbedReport]:
         p = self._params
+        if p["n_marks"] > mesh.n_vertices:  # before any work: each mark is one vertex
+            raise InsufficientVerticesError(
+                f"{mesh.name}: n_marks = {p['n_marks']:,} marks need as many vertices, and the mesh has "
+                f"{mesh.n_vertices:,}; lower n_marks or use a denser mesh")
         op = self._operator(mesh)
         if p["power"] is not None:
             power = p["power"]
