@@ -187,7 +187,12 @@ def cmd_operators(args: argparse.Namespace) -> int:
     from experiments.operators import operator_table, to_markdown
     from experiments.store import write_atomic, write_text_atomic
 
-    table = operator_table(args.meshes, args.operators.split(","), keys=args.keys)
+    if args.keys < 1:
+        raise UsageError(f"--keys {args.keys}: give at least 1 key per mesh and operator")
+    operators = list(dict.fromkeys(o.strip() for o in args.operators.split(",") if o.strip()))
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UsageError(f"--out {args.out}: is a file; give a directory")
+    table = operator_table(args.meshes, operators, keys=args.keys)
     markdown = to_markdown(table)
     if args.linearisation:
         from experiments.operators import linearisation_markdown, linearisation_table

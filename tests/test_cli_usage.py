@@ -293,3 +293,10 @@ def test_a_lossy_file_that_loses_the_mark_names_the_file_and_the_rounding(work):
                                        work))
     assert "far.stl was not written" in line and ".meshmark-" not in line
     assert "float32 rounds this mesh's coordinates by up to 0.06" in line and not (work / "far.stl").exists()
+
+
+def test_operators_mistakes(work):
+    line = one_line_error(meshmark_cli("meshmark operators spot --keys 0", work))
+    assert "--keys 0: give at least 1 key" in line
+    line = one_line_error(meshmark_cli("meshmark operators spot --keys 1 --out plain.key", work))
+    assert "--out plain.key: is a file; give a directory" in line
