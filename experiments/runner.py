@@ -563,8 +563,9 @@ def _run_locked(config_path, resolved: ResolvedConfig, kind: str, n_workers: int
         if summary["n_tasks_skipped"]:
             print(f"resumed: {summary['n_tasks_skipped']} of {len(tasks)} tasks were already done")
         if ignored:
-            print(f"note: {len(ignored)} shard(s) in {shards_dir} belong to another configuration "
-                  "and were ignored")
+            print(f"note: {len(ignored)} shard(s) in {shards_dir} were written with other settings (a mesh, "
+                  "scheme parameter, attack or level, key count or task size differs from this config's), "
+                  "so they were not reused; give another --out to keep such runs apart")
     return summary
 
 
