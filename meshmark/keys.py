@@ -187,6 +187,8 @@ class Key:
     def save(self, path: str | os.PathLike) -> None:
         """Write the key file ``path``: created with mode 0600, complete or not at all, and never
         over an existing file (:class:`~meshmark.errors.KeyFileError`)."""
+        if not isinstance(path, (str, os.PathLike)):
+            raise KeyFileError(f"a key file needs a file path (str or Path), got {type(path).__name__}")
         path = Path(path)
         if path.exists() or path.is_symlink():
             raise KeyFileError(_EXISTS.format(path=path))
@@ -208,6 +210,8 @@ class Key:
             of the wrong type, the fingerprint does not match the secret), or its parameters are
             not valid for its scheme.
         """
+        if not isinstance(path, (str, os.PathLike)):
+            raise KeyFileError(f"a key file needs a file path (str or Path), got {type(path).__name__}")
         path = Path(path)
         try:
             if path.exists() and not path.is_file():  # a FIFO or a device would block or never end

@@ -118,6 +118,8 @@ def load(
     """
     if unreferenced not in ("drop", "keep"):
         raise ConfigError(f"unreferenced must be 'drop' or 'keep', got {unreferenced!r}")
+    if not isinstance(path, (str, os.PathLike)):
+        raise MeshFormatError(f"load needs a file path (str or Path), got {type(path).__name__}")
     path = Path(path)
     name = str(path)
     base = limits if limits is not None else Limits.from_env()

@@ -100,6 +100,8 @@ def save(
     >>> "float32" in messages[0]
     True
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise MeshFormatError(f"save needs a file path (str or Path), got {type(path).__name__}")
     path = Path(path)
     name = str(path)
     if not isinstance(mesh, Mesh):
@@ -207,6 +209,8 @@ def check_target(
     ...     print(str(exc).split("or allow it: ")[-1])
     allow_lossy=True (--allow-lossy on the command line)
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise MeshFormatError(f"save needs a file path (str or Path), got {type(path).__name__}")
     path = Path(path)
     name = str(path)
     if path.is_dir():
