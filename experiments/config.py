@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import re
 from pathlib import Path
 from typing import Any, Literal
@@ -97,10 +98,10 @@ class SchemeSpec(BaseModel):
 
 
 class KeysSpec(_Strict):
-    correct: int = Field(1000, ge=2, description="correct keys (each embedded once per mesh)")
-    wrong: int = Field(1000, ge=2, description="never-used keys, each tried on both H0 kinds")
-    seed: int = Field(0, ge=0, description="derives the keys and every attack seed")
-    per_task: int | None = Field(
+    correct: StrictInt = Field(1000, ge=2, description="correct keys (each embedded once per mesh)")
+    wrong: StrictInt = Field(1000, ge=2, description="never-used keys, each tried on both H0 kinds")
+    seed: StrictInt = Field(0, ge=0, description="derives the keys and every attack seed")
+    per_task: StrictInt | None = Field(
         None,
         ge=1,
         description="keys per task (the unit of resumption and load balancing); by default "
@@ -119,7 +120,7 @@ class AttackSpec(_Strict):
 
 class ExecutorSpec(_Strict):
     kind: Literal["serial", "local", "dask"] = "local"
-    workers: int = Field(2, ge=1)
+    workers: StrictInt = Field(2, ge=1)
     address: StrictStr | None = None
 
     @model_validator(mode="after")
@@ -130,7 +131,7 @@ class ExecutorSpec(_Strict):
 
 
 class DetectorSpec(_Strict):
-    n_reference: int = Field(64, ge=0, le=MAX_N_REFERENCE,
+    n_reference: StrictInt = Field(64, ge=0, le=MAX_N_REFERENCE,
                              description="reference keys of the z-score (0: none, else at least 16)")
     p_fa: float = Field(
         1e-6, gt=0.0, lt=0.5,
@@ -416,8 +417,9 @@ def resolve_config(
     path = Path(path)
     config = load_config(path)
     if keys is not None:
-        if isinstance(keys, bool) or not isinstance(keys, int) or keys < 2:
+        if isinstance(keys, bool) or not isinstance(keys, numbers.Integral) or keys < 2:
             raise _fail(path, f"the keys override must be an integer of at least 2, got {keys!r}")
+        keys = int(keys)
         config = config.model_copy(
             update={"keys": config.keys.model_copy(update={"correct": keys, "wrong": keys})}
         )
@@ -467,6 +469,13 @@ def resolve_config(
             if label in setting_labels[:index]:
                 raise ConfigError(f"schemes: two settings are both labelled {label!r}; give each "
                                   "its own label")
+        resolved_settings = [json.dumps({"name": s["name"], **p}, sort_keys=True, default=str)
+                             for s, p in zip(schemes, scheme_params, strict=True)]
+        for index, setting in enumerate(resolved_settings):
+            if setting in resolved_settings[:index]:
+                first = setting_labels[resolved_settings.index(setting)]
+                raise ConfigError(f"schemes: {setting_labels[index]!r} is the setting {first!r} already is, "
+                                  "once its defaults are filled in; list it once")
         attacks = []
         for index, spec in enumerate(config.attacks):
             try:

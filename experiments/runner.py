@@ -42,6 +42,7 @@ import functools
 import hashlib
 import json
 import math
+import numbers
 import os
 import platform
 import socket
@@ -341,6 +342,11 @@ def run(
         The config is invalid (checked before any work), or another live run holds the
         results directory.
     """
+    for name, value in (("config_path", config_path), ("out_dir", out_dir)):
+        if value is not None and not isinstance(value, (str, os.PathLike)):
+            raise ConfigError(f"run: {name} must be a path (str or Path), got {type(value).__name__}")
+    if config_path is None:
+        raise ConfigError("run: give the config file (e.g. configs/smoke.yaml)")
     started = time.perf_counter()
     started_at = _now()
     with contextlib.ExitStack() as workers_stack:
@@ -351,9 +357,9 @@ def run(
         kind, n_workers = _executor(config, executor, address, workers)
         if kind not in EXECUTOR_KINDS:
             raise ConfigError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTOR_KINDS)}")
+        if isinstance(n_workers, bool) or not isinstance(n_workers, numbers.Integral) or n_workers < 1:
+            raise ConfigError(f"workers must be an integer of at least 1, got {n_workers!r}")
         n_workers = int(n_workers)
-        if n_workers < 1:
-            raise ConfigError(f"workers must be at least 1, got {n_workers}")
         if address and kind != "dask":
             raise ConfigError(f"--address applies to the dask executor, not {kind}; leave out one of them")
         if kind == "serial" and workers is not None and workers != 1:

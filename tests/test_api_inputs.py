@@ -114,3 +114,37 @@ def test_impossible_poa_marks_and_non_boolean_flags_fail_at_once():
         meshmark.embed(mesh, KEY, scheme="poa", n_marks=10**6)
     with pytest.raises(ConfigError, match="verify must be True or False, got 'no'"):
         meshmark.embed(mesh, KEY, verify="no")
+
+
+def test_paths_that_are_not_paths_are_named(tmp_path):
+    from experiments.runner import run
+
+    mesh = data.load("spot")
+    with pytest.raises(meshmark.MeshmarkError, match="load needs a file path .str or Path., got NoneType"):
+        meshmark.load(None)
+    with pytest.raises(meshmark.MeshmarkError, match="save needs a file path .str or Path., got NoneType"):
+        meshmark.save(mesh, None)
+    with pytest.raises(meshmark.KeyFileError, match="a key file needs a file path"):
+        meshmark.Key.load(None)
+    with pytest.raises(ConfigError, match="run: give the config file"):
+        run(None)
+    with pytest.raises(ConfigError, match="run: out_dir must be a path .str or Path., got int"):
+        run("configs/smoke.yaml", out_dir=5)
+
+
+def test_config_counts_are_integers_and_settings_are_not_listed_twice(tmp_path):
+    from experiments.config import resolve_config
+
+    body = "name: c\nmeshes: [bunny-small]\n{schemes}\nkeys: {keys}\nattacks:\n  - {{name: none}}\n"
+    (tmp_path / "types.yaml").write_text(body.format(schemes="scheme: {name: spoa}",
+                                                     keys="{correct: '4', wrong: 4.0}"))
+    with pytest.raises(ConfigError, match=r"keys.correct: Input should be a valid integer \(got '4'\); "
+                                          r"keys.wrong: Input should be a valid integer \(got 4.0\)"):
+        resolve_config(tmp_path / "types.yaml")
+    (tmp_path / "twice.yaml").write_text(body.format(schemes="schemes: [{name: spoa}, {name: spoa, b: 0.6}]",
+                                                     keys="{correct: 4, wrong: 4}"))
+    with pytest.raises(ConfigError, match="'spoa b=0.6' is the setting 'spoa' already is"):
+        resolve_config(tmp_path / "twice.yaml")
+    (tmp_path / "once.yaml").write_text(body.format(schemes="scheme: {name: spoa}",
+                                                    keys="{correct: 4, wrong: 4}"))
+    assert resolve_config(tmp_path / "once.yaml", keys=np.int64(3)).config.keys.correct == 3
