@@ -281,10 +281,15 @@ def _attacked(info: AttackInfo, mesh: Mesh, level: Level, seed: int, params: dic
     if len(vertices) == 0:  # the attack's doing, not the input's: say so before Mesh blames the file
         raise AttackFailedError(f"attack {info.name}:{level} on {mesh.name} ({mesh.n_vertices:,} vertices) "
                                 "leaves no vertices; use a smaller level")
-    if order_kept and np.shape(vertices) == mesh.vertices.shape and np.array_equal(faces, mesh.faces):
-        out = mesh.with_vertices(vertices, note)  # the source file's other content stays with it
-    else:
-        out = Mesh(vertices, faces, mesh.name, mesh.notes + (note,))
+    try:
+        if order_kept and np.shape(vertices) == mesh.vertices.shape and np.array_equal(faces, mesh.faces):
+            out = mesh.with_vertices(vertices, note)  # the source file's other content stays with it
+        else:
+            out = Mesh(vertices, faces, mesh.name, mesh.notes + (note,))
+    except InvalidMeshError as exc:  # the attack's doing: say so, not only the input's name
+        problem = str(exc).removeprefix(f"{mesh.name}: ")
+        raise AttackFailedError(f"attack {info.name}:{level} on {mesh.name} made an invalid mesh: {problem}; "
+                                "use another level or parameters") from None
     facts = _common_facts(info.name, level, seed, params, mesh, out, order_kept, seconds)
     facts.update(extra)
     return out, facts

@@ -163,6 +163,10 @@ def _require_closed(faces: np.ndarray, name: str) -> None:
         )
 
 
+#: the largest coordinate magnitude a frame is computed for: the second moments stay finite
+MAX_COORDINATE = 1e100
+
+
 def canonical_frame(
     vertices: np.ndarray,
     faces: np.ndarray | None = None,
@@ -197,6 +201,11 @@ def canonical_frame(
     F = np.zeros((0, 3), dtype=np.int64) if faces is None else np.asarray(faces)
     if V.shape[0] < 4:
         raise DegenerateFrameError(f"{name}: {V.shape[0]} vertices cannot define a frame")
+    largest = float(np.abs(V).max())
+    if largest > MAX_COORDINATE:  # the moments' squares would overflow
+        raise DegenerateFrameError(f"{name}: a coordinate of magnitude {largest:.3g} is beyond "
+                                   f"{MAX_COORDINATE:g}, where the frame's squared moments overflow; rescale "
+                                   "the mesh")
     centre, cov = _moments(V, F, kind, name)
     lam, vec = np.linalg.eigh(cov)
     order = np.argsort(lam)[::-1]

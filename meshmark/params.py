@@ -207,8 +207,11 @@ valid: one of vertex, area; see meshmark schemes spoa
         return check(value, owner, see)
 
     def fail(self, value: Any, problem: str, owner: str, see: str) -> ConfigError:
-        """The one-line error about ``value``: ``owner: name = value problem; valid: ...; see ...``."""
-        return ConfigError(f"{owner}: {self.name} = {show(value)} {problem}; valid: {self.valid_text()}; "
+        """The one-line error about ``value``: ``owner: name = value problem; valid: ...; see ...``
+        (a list that is not one shown with its brackets, so that ``[1.4]`` is not read as ``1.4``)."""
+        listed = isinstance(value, (list, tuple)) and self.kind != "floats"
+        shown = repr(list(value)) if listed else show(value)
+        return ConfigError(f"{owner}: {self.name} = {shown} {problem}; valid: {self.valid_text()}; "
                            f"see {see}")
 
     def _wrong_type(self, value: Any, owner: str, see: str) -> ConfigError:
@@ -281,8 +284,10 @@ valid: one of vertex, area; see meshmark schemes spoa
             vector = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):
             raise self._wrong_type(value, owner, see) from None
-        if vector.shape != (3,) or not np.all(np.isfinite(vector)):
+        if vector.shape != (3,):
             raise self._wrong_type(value, owner, see)
+        if not np.all(np.isfinite(vector)):
+            raise self.fail(value, "holds a NaN or an infinity, not three finite numbers", owner, see)
         return [float(x) for x in vector]
 
     def _check_any(self, value: Any, owner: str, see: str) -> Any:

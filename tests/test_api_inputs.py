@@ -148,3 +148,19 @@ def test_config_counts_are_integers_and_settings_are_not_listed_twice(tmp_path):
     (tmp_path / "once.yaml").write_text(body.format(schemes="scheme: {name: spoa}",
                                                     keys="{correct: 4, wrong: 4}"))
     assert resolve_config(tmp_path / "once.yaml", keys=np.int64(3)).config.keys.correct == 3
+
+
+def test_parameter_messages_show_what_was_given():
+    import attacks
+
+    with pytest.raises(ConfigError, match=r"t_deg = \[1.4\] is a list, not a number"):
+        meshmark.get_scheme("spoa", t_deg=[1.4])
+    with pytest.raises(ConfigError, match="axis = .* holds a NaN or an infinity, not three finite numbers"):
+        attacks.apply_attack(data.load("bunny-small"), "crop", 0.1, axis=[float("nan"), 0, 0])
+
+
+def test_coordinates_whose_squares_overflow_are_named():
+    mesh = data.load("bunny-small")
+    huge = mesh.with_vertices(mesh.vertices * 1e150)
+    with pytest.raises(meshmark.DegenerateFrameError, match="beyond 1e.100, where the frame.s squared"):
+        meshmark.embed(huge, KEY, scheme="spoa")
