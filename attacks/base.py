@@ -18,7 +18,6 @@ the same seed gives identical arrays and nothing depends on global state.
 from __future__ import annotations
 
 import functools
-import hashlib
 import inspect
 import math
 import numbers
@@ -87,6 +86,17 @@ class AttackInfo:
     keeps_vertex_order: bool
     params: dict[str, Any]
     specs: dict[str, Param] = field(default_factory=dict)
+    #: checks a level against the parameters (a level valid in one mode only): ``check(level,
+    #: params)`` raises :class:`ConfigError`; run before any work, by configs and chains too
+    check: Callable[[Level, dict[str, Any]], None] | None = None
+
+    def check_step(self, level: Level, params: dict[str, Any]) -> None:
+        """:meth:`check_level`, :meth:`check_params` and the attack's own ``check`` of the two
+        together (the parameters completed with their defaults)."""
+        checked = self.check_level(level)
+        given = self.check_params(params)
+        if self.check is not None:
+            self.check(checked, {**self.params, **given})
 
     @property
     def summary(self) -> str:
@@ -197,6 +207,7 @@ def register_attack(
     randomised: bool = True,
     keeps_vertex_order: bool = True,
     params: Sequence[Param] = (),
+    check: Callable[[Level, dict[str, Any]], None] | None = None,
 ) -> Callable[[Callable[..., RawResult]], Callable[..., tuple[Mesh, Facts]]]:
     """Decorator registering an attack implementation under ``name``.
 
@@ -241,6 +252,8 @@ def register_attack(
             seed = check_seed(seed, name)
             checked_level = info.check_level(level)
             all_params = info.check_params(kwargs)
+            if info.check is not None:
+                info.check(checked_level, all_params)
             start = time.perf_counter()
             raw = implementation(mesh, checked_level, seed=seed, **all_params)
             return _attacked(info, mesh, level, seed, all_params, raw, time.perf_counter() - start)
@@ -257,6 +270,7 @@ def register_attack(
             keeps_vertex_order=keeps_vertex_order,
             params=defaults,
             specs=specs,
+            check=check,
         )
         attack.info = info  # type: ignore[attr-defined]
         _REGISTRY[name] = info
@@ -533,9 +547,7 @@ def apply_chain(
         raise ConfigError(f"apply_chain needs a list of steps, got {type(steps).__name__}")
     normalised = [_normalise_step(step) for step in steps]
     for name, level, params in normalised:  # fail before any work is done
-        info = attack_info(name)
-        info.check_level(level)
-        info.check_params(params)
+        attack_info(name).check_step(level, params)
     chain_seed = check_seed(seed)
     all_facts: list[Facts] = []
     current = mesh
@@ -547,52 +559,3 @@ def apply_chain(
         facts["chain_seed"] = chain_seed
         all_facts.append(facts)
     return current, all_facts
-
-
-# ---------------------------------------------------------------- helpers for attacks
-
-
-def vector3(attack: str, param: str, value: Any, *, unit: bool = False) -> np.ndarray:
-    """Validate a 3-vector parameter (``unit=True``: nonzero, returned normalised)."""
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        v = np.zeros(0)
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or (unit and not np.linalg.norm(v) > 0):
-        need = "a nonzero 3-vector" if unit else "a 3-vector of finite numbers"
-        raise ConfigError(f"attack {attack!r}: {param} = {show(value)} is not valid; need {need}; "
-                          f"see meshmark attacks {attack}")
-    return v / np.linalg.norm(v) if unit else v
-
-
-def require_faces(attack: str, mesh: Mesh) -> None:
-    """Surface attacks need triangles; point clouds are refused with a clear message."""
-    if mesh.n_faces == 0:
-        raise InvalidMeshError(
-            f"attack {attack!r} needs a triangle mesh, but {mesh.name} has no faces"
-        )
-
-
-def mean_centroid_distance(vertices: np.ndarray) -> float:
-    """Mean distance of the vertices to their mean (the scale unit of several attacks)."""
-    return float(np.linalg.norm(vertices - vertices.mean(axis=0), axis=1).mean())
-
-
-def drop_unreferenced(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Remove vertices no face uses; survivors keep their relative order.
-
-    Examples
-    --------
-    >>> V = np.arange(12.0).reshape(4, 3)
-    >>> drop_unreferenced(V, np.array([[0, 2, 3]]))[1].tolist()
-    [[0, 1, 2]]
-    """
-    used = np.zeros(vertices.shape[0], dtype=bool)
-    used[faces.ravel()] = True
-    new_index = np.cumsum(used) - 1
-    return vertices[used], new_index[faces]
-
-
-def checksum(array: np.ndarray) -> str:
-    """Short SHA-256 hex digest of an integer array (stands in for a permutation in facts)."""
-    return hashlib.sha256(np.ascontiguousarray(array, dtype=np.int64).tobytes()).hexdigest()[:16]

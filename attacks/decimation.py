@@ -30,11 +30,10 @@ from ._pymeshlab import run_filter
 from .base import (
     AttackFailedError,
     RawResult,
-    drop_unreferenced,
     register_attack,
     register_levels,
-    require_faces,
 )
+from .helpers import drop_unreferenced, require_faces
 
 BACKENDS = ("fast-simplification", "pymeshlab")
 #: the search stops once the vertex count is this close to its target (share of n)

@@ -11,11 +11,9 @@ from meshmark.params import param
 
 from .base import (
     RawResult,
-    checksum,
-    mean_centroid_distance,
     register_attack,
-    vector3,
 )
+from .helpers import checksum, mean_centroid_distance, vector3
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 

@@ -17,10 +17,9 @@ from meshmark.params import param
 
 from .base import (
     RawResult,
-    mean_centroid_distance,
     register_attack,
-    require_faces,
 )
+from .helpers import mean_centroid_distance, require_faces
 
 if TYPE_CHECKING:  # imported where used: a sweep's parent checks these attacks without scipy.sparse
     import scipy.sparse as sp
@@ -28,8 +27,19 @@ if TYPE_CHECKING:  # imported where used: a sweep's parent checks these attacks 
 # ------------------------------------------------------------------------------ noise
 
 
+def _check_noise(level: float, params: dict) -> None:
+    """An amplitude is a percentage: at most 100."""
+    if params.get("mode") == "amplitude" and level is not None and level > 100.0:
+        raise ConfigError(
+            f"attack 'noise': level {level!r} is outside the valid range for "
+            "mode='amplitude'; valid: numbers 0..100 (% of the mean vertex distance "
+            "to the vertex mean)"
+        )
+
+
 @register_attack(
     "noise",
+    check=_check_noise,
     levels=[40.0, 50.0, 60.0],
     level_range=(0.0, 200.0),
     level_unit="target SNR in dB (mode='snr') or amplitude in % (mode='amplitude')",
@@ -91,13 +101,7 @@ def noise(
     else:
         draw = rng.uniform(-1.0, 1.0, size=V.shape)
 
-    if mode == "amplitude":
-        if level > 100.0:
-            raise ConfigError(
-                f"attack 'noise': level {level!r} is outside the valid range for "
-                "mode='amplitude'; valid: numbers 0..100 (% of the mean vertex distance "
-                "to the vertex mean)"
-            )
+    if mode == "amplitude":  # at most 100: _check_noise
         amplitude = level / 100.0 * mean_centroid_distance(V)
         noisy = V + amplitude * draw
         reached = float(level)
@@ -318,8 +322,24 @@ def round_trip_coordinates(vertices: np.ndarray, file_format: str) -> np.ndarray
     raise ConfigError(f"unknown file format {file_format!r}; use one of {', '.join(FILE_FORMATS)}")
 
 
+def _check_file(level: str | None, params: dict) -> None:
+    """The format is given once: as the level or as ``format``."""
+    given = params.get("format")
+    if level is None and given is None:
+        raise ConfigError(
+            "attack 'file' needs a format, e.g. 'file:stl'; valid: one of "
+            + ", ".join(repr(f) for f in FILE_FORMATS)
+        )
+    if level is not None and given is not None and level != given:
+        raise ConfigError(
+            f"attack 'file': level {level!r} and format={given!r} disagree; give only one (in a "
+            "config, format with levels: [null], or the formats as levels)"
+        )
+
+
 @register_attack(
     "file",
+    check=_check_file,
     levels=list(FILE_FORMATS),
     level_choices=FILE_FORMATS,
     level_unit="file format",
@@ -362,17 +382,7 @@ def file(mesh: Mesh, level: str | None, *, seed: int = 0, format: str | None = N
     >>> bool(np.all(out.vertices == mesh.vertices.astype(np.float32)))
     True
     """
-    given = format
-    if level is None and given is None:
-        raise ConfigError(
-            "attack 'file' needs a format, e.g. 'file:stl'; valid: one of "
-            + ", ".join(repr(f) for f in FILE_FORMATS)
-        )
-    if level is not None and given is not None and level != given:
-        raise ConfigError(
-            f"attack 'file': level {level!r} and format={format!r} disagree; give only one"
-        )
-    file_format = level if level is not None else given
+    file_format = level if level is not None else format  # given once: _check_file
     out = round_trip_coordinates(mesh.vertices, file_format)
     change = float(np.abs(out - mesh.vertices).max())
     diagonal = bbox_diagonal(mesh.vertices)

@@ -11,10 +11,9 @@ from meshmark.params import param
 from ._pymeshlab import run_filter
 from .base import (
     RawResult,
-    drop_unreferenced,
     register_attack,
-    require_faces,
 )
+from .helpers import drop_unreferenced, require_faces
 
 SUBDIVISION_METHODS = ("midpoint", "loop", "butterfly")
 

@@ -365,6 +365,10 @@ def resolve_attack(spec: AttackSpec) -> ResolvedAttack:
     check_params = getattr(info, "check_params", None)
     if check_params is not None:
         check_params(params)
+    check_step = getattr(info, "check_step", None)
+    if check_step is not None:  # each level with the parameters: a level valid in one mode only
+        for level in levels:
+            check_step(level, params)
     if len({json.dumps(level) for level in levels}) != len(levels):
         raise ConfigError(f"attack {spec.name!r}: levels {levels!r} repeat a level")
     return ResolvedAttack(

@@ -300,3 +300,16 @@ def test_operators_mistakes(work):
     assert "--keys 0: give at least 1 key" in line
     line = one_line_error(meshmark_cli("meshmark operators spot --keys 1 --out plain.key", work))
     assert "--out plain.key: is a file; give a directory" in line
+
+
+@pytest.mark.parametrize(("attack", "expected"), [
+    ("{name: noise, levels: [150], params: {mode: amplitude}}", "level 150.0 is outside the valid range for "
+                                                                  "mode='amplitude'"),
+    ("{name: file, params: {format: stl}}", "level 'ply32' and format='stl' disagree"),
+])
+def test_a_level_that_its_parameters_rule_out_fails_before_any_work(work, attack, expected):
+    (work / "levels.yaml").write_text("name: lv\nmeshes: [bunny-small]\nscheme: {name: spoa}\n"
+                                      f"keys: {{correct: 2, wrong: 2}}\nattacks:\n  - {attack}\n")
+    line = one_line_error(meshmark_cli("meshmark run levels.yaml --out levels-out", work))
+    assert "levels.yaml: attacks[0]: attack" in line and expected in line
+    assert not (work / "levels-out").exists()
