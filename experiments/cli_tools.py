@@ -97,9 +97,35 @@ def cmd_info(args: argparse.Namespace) -> int:
             }
         except MeshmarkError as exc:
             payload[f"frame_{kind}"] = {"error": str(exc)}
-    lines = [f"{k}: {v}" for k, v in payload.items()]
-    _emit(args, payload, lines)
+    _emit(args, payload, _info_lines(payload))
     return 0
+
+
+def _info_lines(payload: dict[str, Any]) -> list[str]:
+    """``meshmark info`` for a reader: numbers to 6 significant digits, yes/no, one frame a line."""
+    def text(value: Any) -> str:
+        if isinstance(value, bool):
+            return "yes" if value else "no"
+        if isinstance(value, float):
+            return f"{value:.6g}"
+        if isinstance(value, list):
+            return "(" + ", ".join(text(v) for v in value) + ")" if value else "none"
+        return str(value)
+
+    lines = []
+    for name, value in payload.items():
+        if name.startswith("frame_"):
+            if "error" in value:
+                lines.append(f"{name.replace('_', ' ')}: {value['error']}")
+            else:
+                lines.append(f"{name.replace('_', ' ')}: centre {text(value['centre'])}, principal axis "
+                             f"{text(value['principal_axis'])}, eigenvalues {text(value['eigenvalues'])}, "
+                             f"eigengap {text(value['eigengap'])}")
+        elif name == "notes":
+            lines.append(f"notes: {'; '.join(value) if value else 'none'}")
+        else:
+            lines.append(f"{name.replace('_', ' ')}: {text(value)}")
+    return lines
 
 
 def _levels(text: str) -> list[float]:

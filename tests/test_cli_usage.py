@@ -313,3 +313,10 @@ def test_a_level_that_its_parameters_rule_out_fails_before_any_work(work, attack
     line = one_line_error(meshmark_cli("meshmark run levels.yaml --out levels-out", work))
     assert "levels.yaml: attacks[0]: attack" in line and expected in line
     assert not (work / "levels-out").exists()
+
+
+def test_info_reads_as_text(work):
+    out = meshmark_cli("meshmark info bunny.off", work)
+    assert out.returncode == 0, out.stderr
+    assert "watertight: yes" in out.stdout and "{" not in out.stdout and "True" not in out.stdout
+    assert "frame area: centre (" in out.stdout and "bbox diagonal: " in out.stdout
