@@ -388,6 +388,8 @@ def draw_all(trials: pd.DataFrame, figures_dir: str | Path, table: pd.DataFrame 
 
     formats = parse_formats(formats)
     figures_dir = Path(figures_dir)
+    if figures_dir.exists() and not figures_dir.is_dir():
+        raise ConfigError(f"{figures_dir}: is a file, where the figures' directory goes; move it away")
     figures_dir.mkdir(parents=True, exist_ok=True)
     has_z = bool(np.isfinite(trials["zscore"].to_numpy(dtype=float)).any())
     jobs = [(block, figures_dir, formats, composite, has_z)

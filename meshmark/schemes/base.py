@@ -151,7 +151,11 @@ def describe_scheme(name: str) -> str:
 
 @dataclass
 class EmbedReport:
-    """What an embedding did.  ``details`` holds scheme-specific facts."""
+    """What an embedding did.  ``details`` holds scheme-specific facts.
+
+    ``snr_db`` is eq 30 (the signal measured from the origin, as the paper writes it: it grows
+    with the mesh's distance from the origin), ``centred_snr_db`` the same about the vertex mean;
+    ``rms_displacement`` and ``max_displacement`` are fractions of the bounding-box diagonal."""
 
     scheme: str
     params: dict
