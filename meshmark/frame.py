@@ -219,7 +219,8 @@ def canonical_frame(
         )
     if lam[2] <= 1e-12 * lam[0]:
         raise DegenerateFrameError(
-            f"{name}: the vertices are coplanar (smallest eigenvalue {lam[2]:.3g} of {lam[0]:.3g})"
+            f"{name}: the vertices are coplanar (smallest eigenvalue {lam[2]:.3g} of {lam[0]:.3g}): a "
+            "flat mesh has no third axis to orient the frame, so these schemes cannot mark it"
         )
     gap = (lam[0] - lam[1]) / lam[0]
     if gap < min_eigengap:

@@ -128,6 +128,9 @@ class Key:
         ``params`` (every other parameter at its default; all checked now)."""
         from . import __version__
 
+        if not isinstance(scheme, str):  # None would make a key that records no settings
+            raise ConfigError(f"Key.generate needs a scheme name, got {scheme!r}; e.g. "
+                              f"Key.generate(scheme={DEFAULT_SCHEME!r})")
         created = datetime.now(timezone.utc).isoformat(timespec="seconds")
         return cls(secrets.token_urlsafe(SECRET_BYTES), scheme, params, version=__version__, created=created)
 

@@ -164,3 +164,12 @@ def test_coordinates_whose_squares_overflow_are_named():
     huge = mesh.with_vertices(mesh.vertices * 1e150)
     with pytest.raises(meshmark.DegenerateFrameError, match="beyond 1e.100, where the frame.s squared"):
         meshmark.embed(huge, KEY, scheme="spoa")
+
+
+def test_a_key_is_generated_for_a_named_scheme_and_a_flat_mesh_is_named_flat():
+    with pytest.raises(ConfigError, match="Key.generate needs a scheme name, got None"):
+        meshmark.Key.generate(scheme=None)
+    grid = np.array([[x, y, 0.0] for x in range(6) for y in range(6)], dtype=float)
+    faces = [[i * 6 + j, i * 6 + j + 1, (i + 1) * 6 + j] for i in range(5) for j in range(5)]
+    with pytest.raises(meshmark.DegenerateFrameError, match="a flat mesh has no third axis"):
+        meshmark.embed(Mesh(grid, faces), KEY, scheme="spoa")
