@@ -331,9 +331,11 @@ def resolve_scheme(
     scheme and parameters: ``scheme`` may be left out, and a scheme or parameter given that
     disagrees with the key is a :class:`~meshmark.errors.KeyFileError` naming both values (at
     detection, the scheme's detection-only parameters may differ).  Any other key takes
-    ``scheme`` (default :data:`DEFAULT_SCHEME`) and ``params``.  ``given_text(name, value)``
-    words a given setting in the message (default ``name=value``; the command line names its
-    flags).
+    ``scheme`` (default :data:`DEFAULT_SCHEME`) and ``params``.  A parameter given that the
+    setting does not read (:attr:`Scheme.unread_params`) is an error, and a recorded parameter
+    that follows another (:attr:`Scheme.DETECTION_FOLLOWS`: ``thresholds`` follows ``statistic``)
+    is not carried when that other one is given a new value.  ``given_text(name, value)`` words a
+    given setting in the message (default ``name=value``; the command line names its flags).
 
     Examples
     --------
@@ -354,7 +356,7 @@ out (the key sets the scheme and its parameters), or make a new key with meshmar
         raise ConfigError("pass parameters either to the scheme instance or here, not both")
     word = given_text or (lambda n, v: f"scheme {v!r}" if n == "scheme" else f"{n}={show(v)}")
 
-    def read(built: Scheme) -> Scheme:
+    def refuse_unread(built: Scheme) -> Scheme:
         unread = sorted(set(params) & set(built.unread_params))
         if unread:
             raise ConfigError(f"{word(unread[0], params[unread[0]])} has no effect: "
@@ -363,7 +365,9 @@ out (the key sets the scheme and its parameters), or make a new key with meshmar
 
     recorded = key.settings if isinstance(key, Key) else None
     if recorded is None:
-        return scheme if isinstance(scheme, Scheme) else read(get_scheme(scheme or DEFAULT_SCHEME, **params))
+        if isinstance(scheme, Scheme):
+            return scheme
+        return refuse_unread(get_scheme(scheme or DEFAULT_SCHEME, **params))
     name, recorded_params = recorded
     where = f"the key file {key.path}" if key.path else "the key"
 
@@ -383,7 +387,7 @@ out (the key sets the scheme and its parameters), or make a new key with meshmar
         for follower, leader in scheme_class(name).DETECTION_FOLLOWS.items():
             if leader in params and params[leader] != recorded_params.get(leader) and follower not in params:
                 carried.pop(follower, None)  # another statistic: its own default thresholds
-    built = scheme if isinstance(scheme, Scheme) else read(get_scheme(name, **{**carried, **params}))
+    built = scheme if isinstance(scheme, Scheme) else refuse_unread(get_scheme(name, **{**carried, **params}))
     free = built.detection_only_params if detecting else frozenset()
     now = built.params
     for setting in sorted((set(now) | set(recorded_params)) - free):
