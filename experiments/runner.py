@@ -490,73 +490,78 @@ def _run_locked(config_path, resolved: ResolvedConfig, kind: str, n_workers: int
 
     from . import tables
 
-    report_start = time.perf_counter()
-    trials = sorted_trials(written.get(t["id"]) if t["id"] in written
-                            else read_shard(shard_path(shards_dir, t["id"])) for t in tasks)
-    write_atomic(trials, out / "trials.parquet")
-    write_atomic(trials, out / "trials.csv", csv=True)
-    table = tables.summarise(trials, paper=config.paper)
-    write_atomic(table, out / "table.csv", csv=True)
-    markdown = tables.to_markdown(table, title=f"{config.name}: EER per attack level",
-                                  paper=config.paper)
-    write_text_atomic(markdown, out / "table.md")
-    write_text_atomic(tables.to_latex(table, title=f"{config.name}: EER per attack level"),
-                       out / "table.tex")
-    if table["setting"].nunique() > 1:
-        write_text_atomic(tables.compare_markdown(table, title=f"{config.name}: schemes compared"),
-                           out / "compare.md")
-    from .plots import draw_all
+    # run.json is written last: a report cut short leaves none, rather than an earlier run's
+    (out / "run.json").unlink(missing_ok=True)
+    try:
+        report_start = time.perf_counter()
+        trials = sorted_trials(written.get(t["id"]) if t["id"] in written
+                                else read_shard(shard_path(shards_dir, t["id"])) for t in tasks)
+        write_atomic(trials, out / "trials.parquet")
+        write_atomic(trials, out / "trials.csv", csv=True)
+        table = tables.summarise(trials, paper=config.paper)
+        write_atomic(table, out / "table.csv", csv=True)
+        markdown = tables.to_markdown(table, title=f"{config.name}: EER per attack level",
+                                      paper=config.paper)
+        write_text_atomic(markdown, out / "table.md")
+        write_text_atomic(tables.to_latex(table, title=f"{config.name}: EER per attack level"),
+                           out / "table.tex")
+        if table["setting"].nunique() > 1:
+            write_text_atomic(tables.compare_markdown(table, title=f"{config.name}: schemes compared"),
+                               out / "compare.md")
+        from .plots import draw_all
 
-    drawn = draw_all(trials, out / "figures", table,
-                     workers=min(parallel, os.cpu_count() or 1)) if figures else []
-    timing["report_wall"] = time.perf_counter() - report_start
-    timing["wall"] = time.perf_counter() - started
+        drawn = draw_all(trials, out / "figures", table,
+                         workers=min(parallel, os.cpu_count() or 1)) if figures else []
+        timing["report_wall"] = time.perf_counter() - report_start
+        timing["wall"] = time.perf_counter() - started
 
-    counts = trials.groupby("key_kind").size().to_dict()
-    summary = {
-        "name": config.name,
-        "config_path": str(config_path),
-        "out_dir": str(out),
-        "executor": {"kind": kind, "workers": n_workers, "address": address},
-        "n_tasks": len(tasks),
-        "n_tasks_run": len(pending),
-        "n_tasks_skipped": len(tasks) - len(pending),
-        "n_shards_ignored": len(ignored),
-        "n_rows": int(len(trials)),
-        "rows_by_kind": {k: int(v) for k, v in counts.items()},
-        "timing": timing,
-        "files": {
-            "trials": str(out / "trials.parquet"),
-            "trials_csv": str(out / "trials.csv"),
-            "table": str(out / "table.csv"),
-            "table_md": str(out / "table.md"),
-            "table_tex": str(out / "table.tex"),
-            "figures": drawn,
-            "run": str(out / "run.json"),
-        },
-    }
-    run_info = {
-        **{k: v for k, v in summary.items() if k != "files"},
-        "started": started_at,
-        "finished": _now(),
-        "config": config.model_dump(mode="json"),
-        "overrides": {"keys": keys, "workers": workers, "executor": executor,
-                      "address": address, "out_dir": None if out_dir is None else str(out_dir)},
-        "meshes": dict(zip(resolved.mesh_labels, resolved.mesh_paths, strict=True)),
-        "attacks": [a.model_dump() for a in resolved.attacks],
-        "seeds": {
-            "config_seed": config.keys.seed,
-            "correct_keys": f"correct-{config.keys.seed}-<i>, i < {config.keys.correct}",
-            "wrong_keys": f"wrong-{config.keys.seed}-<j>, j < {config.keys.wrong}",
-            "attack_seed": "sha256(seed, 'marked'|'original', key id, attack, level)[:4]",
-            "reference_keys": "meshmark.keys.reference_keys(n_reference)",
-        },
-        "harness_version": HARNESS_VERSION,
-        "versions": _versions(),
-        "machine": _machine(),
-        "files": {k: v for k, v in summary["files"].items() if k != "figures"},
-    }
-    write_text_atomic(json.dumps(run_info, indent=2, default=str, allow_nan=True), out / "run.json")
+        counts = trials.groupby("key_kind").size().to_dict()
+        summary = {
+            "name": config.name,
+            "config_path": str(config_path),
+            "out_dir": str(out),
+            "executor": {"kind": kind, "workers": n_workers, "address": address},
+            "n_tasks": len(tasks),
+            "n_tasks_run": len(pending),
+            "n_tasks_skipped": len(tasks) - len(pending),
+            "n_shards_ignored": len(ignored),
+            "n_rows": int(len(trials)),
+            "rows_by_kind": {k: int(v) for k, v in counts.items()},
+            "timing": timing,
+            "files": {
+                "trials": str(out / "trials.parquet"),
+                "trials_csv": str(out / "trials.csv"),
+                "table": str(out / "table.csv"),
+                "table_md": str(out / "table.md"),
+                "table_tex": str(out / "table.tex"),
+                "figures": drawn,
+                "run": str(out / "run.json"),
+            },
+        }
+        run_info = {
+            **{k: v for k, v in summary.items() if k != "files"},
+            "started": started_at,
+            "finished": _now(),
+            "config": config.model_dump(mode="json"),
+            "overrides": {"keys": keys, "workers": workers, "executor": executor,
+                          "address": address, "out_dir": None if out_dir is None else str(out_dir)},
+            "meshes": dict(zip(resolved.mesh_labels, resolved.mesh_paths, strict=True)),
+            "attacks": [a.model_dump() for a in resolved.attacks],
+            "seeds": {
+                "config_seed": config.keys.seed,
+                "correct_keys": f"correct-{config.keys.seed}-<i>, i < {config.keys.correct}",
+                "wrong_keys": f"wrong-{config.keys.seed}-<j>, j < {config.keys.wrong}",
+                "attack_seed": "sha256(seed, 'marked'|'original', key id, attack, level)[:4]",
+                "reference_keys": "meshmark.keys.reference_keys(n_reference)",
+            },
+            "harness_version": HARNESS_VERSION,
+            "versions": _versions(),
+            "machine": _machine(),
+            "files": {k: v for k, v in summary["files"].items() if k != "figures"},
+        }
+        write_text_atomic(json.dumps(run_info, indent=2, default=str, allow_nan=True), out / "run.json")
+    except KeyboardInterrupt:  # every task is saved: the same command writes the report again
+        raise RunInterrupted(len(tasks), len(tasks), shards_dir) from None
     summary["table"] = table.to_dict(orient="records")
 
     if verbose:

@@ -320,3 +320,33 @@ def test_info_reads_as_text(work):
     assert out.returncode == 0, out.stderr
     assert "watertight: yes" in out.stdout and "{" not in out.stdout and "True" not in out.stdout
     assert "frame area: centre (" in out.stdout and "bbox diagonal: " in out.stdout
+
+
+def test_a_report_cut_short_leaves_no_run_json_of_an_earlier_run(work, monkeypatch):
+    from experiments import tables
+    from experiments.runner import RunInterrupted, run
+
+    config = work / _tiny_config(work, "report.yaml")
+    out = work / "report-out"
+    run(config, out_dir=out, progress=False, verbose=False, figures=False)
+    assert (out / "run.json").is_file()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tables, "to_latex", interrupted)
+    with pytest.raises(RunInterrupted, match="tasks are saved"):
+        run(config, out_dir=out, progress=False, verbose=False, figures=False)
+    assert not (out / "run.json").exists()
+    monkeypatch.undo()
+    run(config, out_dir=out, progress=False, verbose=False, figures=False)
+    assert (out / "run.json").is_file()
+
+
+def test_many_curves_get_colours_of_their_own():
+    from matplotlib.colors import to_rgba
+
+    from experiments.plots import _colours
+
+    for n in (5, 15, 30):
+        assert len({to_rgba(colour) for colour in _colours(n)[:n]}) == n
