@@ -142,7 +142,7 @@ def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]
 
     drawn = separated_any = False
     p_fa_grid = np.logspace(np.log10(FLOOR), 0, 400)[:-1]
-    colours = _pyplot().rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = _colours(len(groups))
     for index, (part, label) in enumerate(zip(groups, labels, strict=True)):
         h1 = part.loc[part["key_kind"] == "correct", column].to_numpy(dtype=float)
         h0 = part.loc[part["key_kind"] == kind, column].to_numpy(dtype=float)
@@ -192,6 +192,18 @@ def _roc_panel(ax, groups, kind: str, column: str, title: str, labels: list[str]
     if legend:
         ax.legend(handles=handles, **LEGEND_STYLE, loc="lower left", framealpha=0.85)
     return handles
+
+
+def _colours(n: int) -> list:
+    """``n`` colours that tell ``n`` curves apart: the style's cycle while it suffices, else
+    ``tab20``, else evenly spaced ones of ``turbo``."""
+    plt = _pyplot()
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    if n <= len(cycle):
+        return cycle
+    if n <= 20:
+        return [plt.get_cmap("tab20")(i) for i in range(20)]
+    return [plt.get_cmap("turbo")(x) for x in np.linspace(0.05, 0.95, n)]
 
 
 def _legend_below(labels: list[str]) -> tuple[bool, tuple[float, float]]:
@@ -244,11 +256,16 @@ def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMA
                     fig.legend(handles=handles, **LEGEND_STYLE, loc="outside lower center")
                 paths += _save(fig, out_dir / f"{stem}-{name}", formats)
                 plt.close(fig)
-            if composite and len(scores) > 1:
-                fig, axes = plt.subplots(1, len(scores), figsize=(2 * PANEL_SIZE[0], PANEL_SIZE[1] + 0.4))
-                for ax, name in zip(axes, scores, strict=True):
+            if composite and len(scores) > 1:  # the legend below both panels where one's goes below
+                width = max(2 * PANEL_SIZE[0], size[0]) if below else 2 * PANEL_SIZE[0]
+                height = size[1] if below else PANEL_SIZE[1] + 0.4
+                fig, axes = plt.subplots(1, len(scores), figsize=(width, height))
+                for index, (ax, name) in enumerate(zip(axes, scores, strict=True)):
                     column, what = _score_what(name, block)
-                    _roc_panel(ax, grouped, kind, column, title.format(what), labels)
+                    handles = _roc_panel(ax, grouped, kind, column, title.format(what), labels,
+                                         legend=not below)
+                    if below and handles and index == 0:
+                        fig.legend(handles=handles, **LEGEND_STYLE, loc="outside lower center")
                 paths += _save(fig, out_dir / stem, formats)
                 plt.close(fig)
     return paths
@@ -330,10 +347,12 @@ def eer_by_level_figure(table: pd.DataFrame):
     attacks = list(dict.fromkeys(eer["attack"]))
     cols = min(len(attacks), 3)
     rows = int(np.ceil(len(attacks) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(2.9 * cols + 0.3, 2.5 * rows + 0.9), squeeze=False)
+    # at least 5.5 inches wide: the legend and the title do not fit a single 3-inch panel
+    fig, axes = plt.subplots(rows, cols, figsize=(max(2.9 * cols + 0.3, 5.5), 2.5 * rows + 0.9),
+                             squeeze=False)
     for ax in axes.ravel()[len(attacks):]:
         ax.set_visible(False)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = _colours(len(settings))
     floored_any = False
     for ax, attack in zip(axes.ravel(), attacks, strict=False):
         part = eer[eer["attack"] == attack]
@@ -363,7 +382,7 @@ def eer_by_level_figure(table: pd.DataFrame):
     if floored_any:
         handles.append(Line2D([], [], color="0.3", marker="v", mfc="none", ls="",
                               label=f"below {FLOOR:.0e}: drawn at the floor, a bound"))
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)))
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(4 if cols > 1 else 2, len(handles)))
     fig.suptitle("EER against attack level (median over meshes)")
     return fig
 
