@@ -55,14 +55,14 @@ bench-sweep: $(STAMP)
 	$(PY) benchmarks/bench_sweep.py --config $(CONFIG) --workers $(WORKERS) $(KEYS_ARG)
 
 operators: $(STAMP)
-	$(VENV)/bin/meshmark operators --linearisation --survivors --out results/operators
+	$(VENV)/bin/meshmark operators --linearisation --survivors --out results/operators $(KEYS_ARG)
 
 drift: $(STAMP)
 	@mkdir -p results/drift
 	$(VENV)/bin/meshmark drift --csv results/drift/table.csv
 
 smoke: $(STAMP)
-	$(VENV)/bin/meshmark run configs/smoke.yaml --workers $(WORKERS)
+	$(VENV)/bin/meshmark run configs/smoke.yaml --workers $(WORKERS) $(KEYS_ARG)
 
 reproduce-table1: $(STAMP)
 	$(VENV)/bin/meshmark run configs/table1.yaml --workers $(WORKERS) $(KEYS_ARG)
