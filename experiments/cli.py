@@ -458,7 +458,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also measure how the embedding's fixed eq 14 weights stand for the exact patch")
     p.add_argument("--survivors", action="store_true",
                    help="also measure how the d_r of surviving vertices changes under decimation")
-    p.add_argument("--out", help="also write table.md and table.csv to this directory")
+    p.add_argument("--out", help="also write table.md and table.csv (and linearisation.csv, survivors.csv "
+                   "with those options) to this directory")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_operators)
 

@@ -220,18 +220,23 @@ def cmd_operators(args: argparse.Namespace) -> int:
         raise UsageError(f"--out {args.out}: is a file; give a directory")
     table = operator_table(args.meshes, operators, keys=args.keys)
     markdown = to_markdown(table)
+    more = {}  # the other tables, each to its own CSV
     if args.linearisation:
         from experiments.operators import linearisation_markdown, linearisation_table
 
-        markdown += "\n" + linearisation_markdown(linearisation_table(args.meshes, keys=args.keys))
+        more["linearisation"] = linearisation_table(args.meshes, keys=args.keys)
+        markdown += "\n" + linearisation_markdown(more["linearisation"])
     if args.survivors:
         from experiments.operators import survivor_markdown, survivor_table
 
-        markdown += "\n" + survivor_markdown(survivor_table(args.meshes))
+        more["survivors"] = survivor_table(args.meshes)
+        markdown += "\n" + survivor_markdown(more["survivors"])
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         write_atomic(table, out / "table.csv", csv=True)
+        for name, extra in more.items():
+            write_atomic(extra, out / f"{name}.csv", csv=True)
         write_text_atomic(markdown, out / "table.md")
     _emit(args, {"rows": table.to_dict(orient="records")}, [markdown.rstrip()])
     return 0
