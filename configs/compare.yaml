@@ -1,4 +1,4 @@
-# The schemes compared over the attack catalogue (remesh left out: it is slow) on the four shipped meshes (make compare).
+# The schemes compared over the attack catalogue on the four shipped meshes (make compare); left out: remesh (slow) and reorder (which no scheme's detection depends on).
 name: compare
 meshes: [bunny, foot, dino, horse]
 schemes:
