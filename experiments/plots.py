@@ -264,8 +264,9 @@ def draw_roc(trials: pd.DataFrame, out_dir: Path, formats: Sequence[str] = FORMA
                     column, what = _score_what(name, block)
                     handles = _roc_panel(ax, grouped, kind, column, title.format(what), labels,
                                          legend=not below)
-                    if below and handles and index == 0:
-                        fig.legend(handles=handles, **LEGEND_STYLE, loc="outside lower center")
+                    if below and handles and index == 0:  # its EERs are the left panel's
+                        style = {**LEGEND_STYLE, "title": f"{LEGEND_STYLE['title']} (left panel)"}
+                        fig.legend(handles=handles, **style, loc="outside lower center")
                 paths += _save(fig, out_dir / stem, formats)
                 plt.close(fig)
     return paths
