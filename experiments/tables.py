@@ -146,6 +146,10 @@ def summarise(trials: pd.DataFrame, paper: str | None = None) -> pd.DataFrame:
         row["snr_db_x2_paper_scale"] = 2.0 * row["snr_db"]
         row["centred_snr_db"] = _mean(correct["centred_snr_db"])
         row["rms_displacement"] = _mean(correct["embed_rms"]) if "embed_rms" in correct else math.nan
+        # the share of correct keys whose embedding reached its target before its pass limit
+        converged = correct["embed_converged"] if "embed_converged" in correct else None
+        row["embed_converged_share"] = (float(converged.astype(bool).mean())
+                                        if converged is not None and len(converged) else math.nan)
         row["vertices_mean"] = _mean(correct["n_vertices"])
         row["vertices_original_mean"] = _mean(by_kind.get("wrong-original", empty)["n_vertices"])
         row["reached_mean"] = _mean(correct["reached"])

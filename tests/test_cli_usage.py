@@ -350,3 +350,4 @@ def test_many_curves_get_colours_of_their_own():
 
     for n in (5, 15, 30):
         assert len({to_rgba(colour) for colour in _colours(n)[:n]}) == n
+

@@ -95,6 +95,18 @@ def test_old_trials_without_decisions_still_summarise():
     assert math.isnan(table.loc[0, "pfr"]) and table.loc[0, "eer_emp_ratio_wo"] == 0
 
 
+def test_the_table_says_how_many_embeddings_converged():
+    trials = pd.DataFrame({
+        "mesh": "m", "mesh_index": 0, "scheme": "s", "setting": "s", "setting_index": 0, "attack": "none",
+        "attack_index": 0, "level": "0", "level_index": 0, "level_value": 0.0, "scheme_params": "{}",
+        "key_kind": ["correct"] * 4 + ["wrong-original"] * 4, "raw_score": [5.0, 6, 7, 8, 0, 1, 2, 3],
+        "zscore": [5.0, 6, 7, 8, 0, 1, 2, 3], "ratio": [5.0, 6, 7, 8, 0, 1, 2, 3], "snr_db": 60.0,
+        "centred_snr_db": 50.0, "n_vertices": 10, "reached": 0.0, "axis_drift_deg": 0.0, "detect_error": "",
+        "embed_converged": [True, False, True, True] + [False] * 4,
+    })
+    assert summarise(trials).loc[0, "embed_converged_share"] == 0.75
+
+
 def _png_dpi(path) -> float:
     content = path.read_bytes()
     at = content.index(b"pHYs")
