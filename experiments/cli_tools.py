@@ -80,7 +80,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         "bbox_max": V.max(axis=0).tolist(),
         "bbox_diagonal": float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))),
         "boundary_edges": int(np.sum(counts == 1)),
-        "nonmanifold_edges": int(np.sum(counts > 2)),
+        "nonmanifold_edges": int(np.sum(counts > 2)),  # duplicate faces count here too: see below
+        "duplicate_faces": int(F.shape[0] - np.unique(np.sort(F, axis=1), axis=0).shape[0]) if F.size else 0,
         "watertight": bool(counts.size and np.all(counts == 2)),
         "components": int(n_comp - isolated),
         "isolated_vertices": isolated,

@@ -320,6 +320,10 @@ def test_info_reads_as_text(work):
     assert out.returncode == 0, out.stderr
     assert "watertight: yes" in out.stdout and "{" not in out.stdout and "True" not in out.stdout
     assert "frame area: centre (" in out.stdout and "bbox diagonal: " in out.stdout
+    assert "duplicate faces: 0" in out.stdout
+    (work / "twice.off").write_text("OFF\n4 3 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n3 2 1 0\n3 0 1 3\n")
+    out = meshmark_cli("meshmark info twice.off --json", work)
+    assert json.loads(out.stdout)["duplicate_faces"] == 1
 
 
 def test_a_report_cut_short_leaves_no_run_json_of_an_earlier_run(work, monkeypatch):
