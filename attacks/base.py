@@ -90,13 +90,13 @@ class AttackInfo:
     #: params)`` raises :class:`ConfigError`; run before any work, by configs and chains too
     check: Callable[[Level, dict[str, Any]], None] | None = None
 
-    def check_step(self, level: Level, params: dict[str, Any]) -> None:
+    def check_step(self, level: Level, params: dict[str, Any]) -> tuple[Level, dict[str, Any]]:
         """:meth:`check_level`, :meth:`check_params` and the attack's own ``check`` of the two
-        together (the parameters completed with their defaults)."""
-        checked = self.check_level(level)
-        given = self.check_params(params)
+        together: the checked level and every parameter, the defaults filled in."""
+        checked, every = self.check_level(level), self.check_params(params)
         if self.check is not None:
-            self.check(checked, {**self.params, **given})
+            self.check(checked, every)
+        return checked, every
 
     @property
     def summary(self) -> str:
@@ -250,10 +250,7 @@ def register_attack(
             info = _REGISTRY[name]
             _check_mesh(name, mesh)
             seed = check_seed(seed, name)
-            checked_level = info.check_level(level)
-            all_params = info.check_params(kwargs)
-            if info.check is not None:
-                info.check(checked_level, all_params)
+            checked_level, all_params = info.check_step(level, kwargs)
             start = time.perf_counter()
             raw = implementation(mesh, checked_level, seed=seed, **all_params)
             return _attacked(info, mesh, level, seed, all_params, raw, time.perf_counter() - start)
@@ -351,8 +348,8 @@ def apply_attack_levels(
                 for level, seed in zip(levels, seeds, strict=True)]
     _check_mesh(name, mesh)
     seeds = [check_seed(seed, name) for seed in seeds]
-    checked = [info.check_level(level) for level in levels]
     all_params = info.check_params(params)
+    checked = [info.check_step(level, params)[0] for level in levels]  # the attack's own check too
     start = time.perf_counter()
     raws = _LEVELS[name](mesh, checked, seeds=seeds, **all_params)
     share = (time.perf_counter() - start) / max(1, len(levels))

@@ -363,12 +363,11 @@ def resolve_attack(spec: AttackSpec) -> ResolvedAttack:
         levels = [check_level(level) for level in levels]
     params = dict(spec.params)
     check_params = getattr(info, "check_params", None)
-    if check_params is not None:
-        check_params(params)
-    check_step = getattr(info, "check_step", None)
-    if check_step is not None:  # each level with the parameters: a level valid in one mode only
+    every = check_params(params) if check_params is not None else params
+    check = getattr(info, "check", None)
+    if check is not None:  # each level with the parameters: a level valid in one mode only
         for level in levels:
-            check_step(level, params)
+            check(level, every)
     if len({json.dumps(level) for level in levels}) != len(levels):
         raise ConfigError(f"attack {spec.name!r}: levels {levels!r} repeat a level")
     return ResolvedAttack(
