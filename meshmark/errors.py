@@ -83,3 +83,22 @@ def require(module: str, feature: str):
         return importlib.import_module(module)
     except ImportError:
         raise missing_extra(module, feature) from None
+
+
+def file_path(path, what: str, error: type[MeshmarkError]):
+    """``path`` as a :class:`pathlib.Path`, or ``error`` naming ``what`` needed it if it is not a
+    ``str`` or path-like.
+
+    Examples
+    --------
+    >>> file_path(None, "load", MeshFormatError)
+    Traceback (most recent call last):
+    ...
+    meshmark.errors.MeshFormatError: load needs a file path (str or Path), got NoneType
+    """
+    import os
+    from pathlib import Path
+
+    if not isinstance(path, (str, os.PathLike)):
+        raise error(f"{what} needs a file path (str or Path), got {type(path).__name__}")
+    return Path(path)

@@ -51,7 +51,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import ConfigError, KeyFileError
+from .errors import ConfigError, KeyFileError, file_path
 
 if TYPE_CHECKING:
     from .schemes import Scheme
@@ -190,9 +190,7 @@ class Key:
     def save(self, path: str | os.PathLike) -> None:
         """Write the key file ``path``: created with mode 0600, complete or not at all, and never
         over an existing file (:class:`~meshmark.errors.KeyFileError`)."""
-        if not isinstance(path, (str, os.PathLike)):
-            raise KeyFileError(f"a key file needs a file path (str or Path), got {type(path).__name__}")
-        path = Path(path)
+        path = file_path(path, "a key file", KeyFileError)
         if path.exists() or path.is_symlink():
             raise KeyFileError(_EXISTS.format(path=path))
         if not path.parent.is_dir():
@@ -213,9 +211,7 @@ class Key:
             of the wrong type, the fingerprint does not match the secret), or its parameters are
             not valid for its scheme.
         """
-        if not isinstance(path, (str, os.PathLike)):
-            raise KeyFileError(f"a key file needs a file path (str or Path), got {type(path).__name__}")
-        path = Path(path)
+        path = file_path(path, "a key file", KeyFileError)
         try:
             if path.exists() and not path.is_file():  # a FIFO or a device would block or never end
                 raise KeyFileError(f"{path}: not a regular file; give the key file itself")

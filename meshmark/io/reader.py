@@ -15,7 +15,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from ..errors import ConfigError, InvalidMeshError, MeshFormatError, MeshmarkError
+from ..errors import ConfigError, InvalidMeshError, MeshFormatError, MeshmarkError, file_path
 from ..limits import Limits, MeshLimitError, raise_advice
 from ..mesh import Mesh
 from .gltf import _parse_gltf
@@ -118,9 +118,7 @@ def load(
     """
     if unreferenced not in ("drop", "keep"):
         raise ConfigError(f"unreferenced must be 'drop' or 'keep', got {unreferenced!r}")
-    if not isinstance(path, (str, os.PathLike)):
-        raise MeshFormatError(f"load needs a file path (str or Path), got {type(path).__name__}")
-    path = Path(path)
+    path = file_path(path, "load", MeshFormatError)
     name = str(path)
     base = limits if limits is not None else Limits.from_env()
     limits = replace(base, **{

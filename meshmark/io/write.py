@@ -14,7 +14,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from ..errors import InvalidMeshError, MeshFormatError
+from ..errors import InvalidMeshError, MeshFormatError, file_path
 from ..mesh import Mesh
 from .gltf import _write_gltf, _write_gltf_source
 from .obj import _write_obj_source
@@ -100,9 +100,7 @@ def save(
     >>> "float32" in messages[0]
     True
     """
-    if not isinstance(path, (str, os.PathLike)):
-        raise MeshFormatError(f"save needs a file path (str or Path), got {type(path).__name__}")
-    path = Path(path)
+    path = file_path(path, "save", MeshFormatError)
     name = str(path)
     if not isinstance(mesh, Mesh):
         raise InvalidMeshError(f"{name}: save() needs a meshmark Mesh, got {type(mesh).__name__}")
@@ -209,9 +207,7 @@ def check_target(
     ...     print(str(exc).split("or allow it: ")[-1])
     allow_lossy=True (--allow-lossy on the command line)
     """
-    if not isinstance(path, (str, os.PathLike)):
-        raise MeshFormatError(f"save needs a file path (str or Path), got {type(path).__name__}")
-    path = Path(path)
+    path = file_path(path, "save", MeshFormatError)
     name = str(path)
     if path.is_dir():
         raise MeshFormatError(f"{name}: is a directory; give a file name to write the mesh to")
