@@ -240,6 +240,8 @@ def _with_suggestion(parser: argparse.ArgumentParser, message: str) -> str:
     import difflib
     import re
 
+    from meshmark.params import did_you_mean
+
     choice = re.match(r"argument command: invalid choice: '([^']*)'", message)
     if choice:
         commands = list(_subcommands(parser))
@@ -252,10 +254,10 @@ def _with_suggestion(parser: argparse.ArgumentParser, message: str) -> str:
         options = [o for o in parser._option_string_actions if o.startswith("--")]
         hints = []
         for word in words:
-            near = difflib.get_close_matches(word.split("=")[0], options, n=1) if word.startswith("-") else []
-            if not near and word.endswith(".key") and "--key-file" in options:
-                near = [f"--key-file {word}"]
-            hints.append(f"{word} (did you mean {near[0]}?)" if near else word)
+            hint = did_you_mean(word.split("=")[0], options) if word.startswith("-") else ""
+            if not hint and word.endswith(".key") and "--key-file" in options:
+                hint = f" (did you mean --key-file {word}?)"
+            hints.append(word + hint)
         noun = "argument" if len(words) == 1 else "arguments"
         return f"unrecognized {noun}: {', '.join(hints)}"
     return message
